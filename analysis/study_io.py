@@ -366,6 +366,9 @@ class ScenarioLog:
     timeseries: pd.DataFrame = field(repr=False)
     #: The ``timeseries.csv`` it was read from.
     path: Path
+    #: Why the run stopped before the motion's end (``summary.json`` ``stopped``, e.g. the arm lost its
+    #: target), or None.
+    stopped: str | None = None
 
     @property
     def torn_label(self) -> str:
@@ -495,5 +498,5 @@ def load_study(study_dir: str | os.PathLike, *, scenarios: Sequence[str] | None 
             reverse = entry.get("reverse", reverse)
         status = entry.get("status", "unknown")
         table = load_timeseries(path, allow_nan=status == STATUS_FAILED)
-        logs[name] = ScenarioLog(name, torn, reverse, status, table, path)
+        logs[name] = ScenarioLog(name, torn, reverse, status, table, path, entry.get("stopped"))
     return Study(directory, logs, summary)

@@ -35,8 +35,8 @@ be read off the papers' figures and passed in as :class:`ReferenceCurve` objects
 
 Checks on the intact raising phase (status ``pass`` / ``fail`` / ``not reached`` / ``info``):
 
-1. ``intact_run_complete`` — the run did not fail (``summary.json`` status; a failed run's partial log is
-   still checked as far as it goes).
+1. ``intact_run_complete`` — the run did not fail and did not stop early (``summary.json`` status and
+   ``stopped``; a failed or stopped run's log is still checked as far as it goes).
 2. ``peak_to_90_within_envelope`` — peak |JRF| for flexion ≤ 90° is ≤ 238 %BW (Bergmann 2011);
    ``not reached`` if the arm never reaches 90° (unless the partial peak already exceeds the envelope).
 3. ``peak_within_envelope`` — the same over the whole raising phase.
@@ -517,7 +517,11 @@ def _fmt(v: float, digits: int = 1) -> str:
     return "—" if not (isinstance(v, (int, float)) and math.isfinite(v)) else f"{v:.{digits}f}"
 
 
-def _check_run(status: str) -> ValidationItem:
+def _check_run(status: str, stopped: str | None = None) -> ValidationItem:
+    if stopped:
+        return ValidationItem("intact_run_complete", FAIL,
+                              f"the intact run stopped before the end of the motion ({stopped}); the checks "
+                              "below use the part of the raise it tracked")
     if status == STATUS_FAILED:
         return ValidationItem("intact_run_complete", FAIL,
                               "the intact run failed (summary.json); the checks below use its partial log")
@@ -714,6 +718,7 @@ def validate_intact(
     *,
     references: Sequence[ReferenceCurve] = REFERENCE_CURVES,
     run_status: str = "unknown",
+    run_stopped: str | None = None,
     source: str = "timeseries",
     scenario: str = REFERENCE_SCENARIO,
     study_dir: str | os.PathLike | None = None,
@@ -725,6 +730,7 @@ def validate_intact(
             (|JRF| in % body weight), one row per sample, degrees.
         references: reference curves (in-vivo ones decide ``in_vivo_curve_band``).
         run_status: the run's status from summary.json (``"ok"``, ``"failed"``, ``"unknown"``).
+        run_stopped: why the run stopped early (summary.json ``stopped``), or None.
         source: the file the log came from (named in the report).
         scenario: scenario name, for the report.
         study_dir: default output folder of :func:`write_validation`.
@@ -743,7 +749,7 @@ def validate_intact(
     top = float(x[-1]) if len(x) else math.nan
     lim = ELEVATION_LIMIT_DEG
     items = (
-        _check_run(run_status),
+        _check_run(run_status, run_stopped),
         _check_envelope("peak_to_90_within_envelope", x, y, lim),
         _check_envelope("peak_within_envelope", x, y, math.inf),
         _check_trend("rises_up_to_90", x, y, float(x[0]) if len(x) else math.nan, min(top, lim),
@@ -792,7 +798,8 @@ def validate_study(
     else:
         refs = tuple(references)
     log: ScenarioLog = load_study(directory, scenarios=[scenario])[scenario]
-    return validate_intact(log.timeseries, references=refs, run_status=log.status, source=str(log.path),
+    return validate_intact(log.timeseries, references=refs, run_status=log.status, run_stopped=log.stopped,
+                           source=str(log.path),
                            scenario=scenario, study_dir=directory)
 
 

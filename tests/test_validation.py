@@ -8,6 +8,7 @@ fixtures (no published curve value could be verified, see the module docstring).
 from __future__ import annotations
 
 import doctest
+import json
 import math
 
 import numpy as np
@@ -307,3 +308,17 @@ def test_write_validation_files(tmp_path):
 def test_item_status_is_checked():
     with pytest.raises(ValueError, match="'status'"):
         ValidationItem("x", "maybe", "")
+
+
+def test_a_stopped_intact_run_does_not_count_as_complete(tmp_path):
+    from shoulder_drake.analysis.synthetic import write_synthetic_study
+
+    write_synthetic_study(tmp_path)
+    summary_path = tmp_path / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {"scenarios": {}}
+    summary.setdefault("scenarios", {}).setdefault("intact", {})
+    summary["scenarios"]["intact"].update(status="ok", stopped="tracking lost at t = 1.80 s: EL 157 mm")
+    summary_path.write_text(json.dumps(summary))
+    report = validate_study(tmp_path)
+    item = next(i for i in report.items if i.check == "intact_run_complete")
+    assert item.status == "fail" and "tracking lost" in item.explanation
