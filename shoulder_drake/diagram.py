@@ -88,6 +88,8 @@ class ScenarioDiagram:
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), self.initial_positions())
         mc = self.membranes.GetMyMutableContextFromRoot(context)
         cc = self.controller.GetMyContextFromRoot(context)
+        self.controller.seed_contact_results(
+            context, plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(context)))
         for _ in range(iterations):
             a = self.controller.static_activations(cc)
             state, R_WS, p_WS = self.membranes.current_state(mc)

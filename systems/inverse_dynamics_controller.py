@@ -27,7 +27,9 @@ Ports:
     outputs ``activations`` (S), ``failures`` (1, count), ``tracking_error`` (L, m),
             ``solve_time`` (1, s), ``solver_status`` (1: 0 solved, 1 failed and kept the last),
             ``predicted_jrf_G`` (3, N: the predicted GH reaction on the glenoid in the glenoid frame;
-            zeros when the controller was built without ``stability``).
+            zeros when the controller was built without ``stability``), ``predicted_velocities`` (nv: the
+            v⁺ the QP's solution predicts for the coming plant step; NaN between control instants and after
+            the initialization's static activations).
 """
 
 from __future__ import annotations
@@ -104,7 +106,10 @@ class ControllerSettings:
         stability_constraint: keep the predicted GH reaction inside the glenoid cone (off in the study).
         contact_stiffness: N/m of the scapulothoracic point contact as the plant combines it (two
             1e6 N/m geometries in series = 5e5 N/m; sdf/shoulder.sdf).
-        contact_relaxation_time: s, SAP's dissipation time scale of that contact (sdf/shoulder.sdf).
+        contact_relaxation_time: s, SAP's dissipation time scale of that contact as the plant combines
+            it: Drake adds the two geometries' relaxation times (1 ms each, sdf/shoulder.sdf), so 2 ms
+            (measured: with 2 ms the predicted step matches SAP's to 1e-6 m/s,
+            tests/test_controller_contact.py; with 1 ms it missed by 1e-2 m/s).
     """
 
     landmark_weights: dict[str, float] = field(default_factory=dict)
@@ -124,7 +129,7 @@ class ControllerSettings:
     control_period: float | None = None
     stability_constraint: bool = False
     contact_stiffness: float = 5e5
-    contact_relaxation_time: float = 1e-3
+    contact_relaxation_time: float = 2e-3
 
     def __post_init__(self) -> None:
         if self.tracking not in ("pd", "chase"):
@@ -245,6 +250,7 @@ class InverseDynamicsController(LeafSystem):
         self.DeclareVectorOutputPort("solve_time", 1, lambda c, out: out.SetFromVector([self._result(c).solve_time]))
         self.DeclareVectorOutputPort("solver_status", 1, lambda c, out: out.SetFromVector([float(self._result(c).failed)]))
         self.DeclareVectorOutputPort("predicted_jrf_G", 3, lambda c, out: out.SetFromVector(self._result(c).jrf_G))
+        self.DeclareVectorOutputPort("predicted_velocities", nv, self._calc_predicted_velocities)
 
     # ------------------------------------------------------------------ set-up
     def _weight(self, name: str, frame: Frame) -> float:
@@ -307,8 +313,10 @@ class InverseDynamicsController(LeafSystem):
         t = context.get_time()
         if np.isfinite(stamp) and t - stamp < self._period - 1e-9 * max(1.0, abs(t)):
             # between control instants (or right after this instant's update): hold
+            solved = self._memo[1] if self._memo is not None and self._memo[1].time == stamp else None
             value.set_value(ControlResult(a_prev, bool(stored[S + 2]), float(stored[S + 1]),
-                                          stored[S + 4:S + 4 + L].copy(), stored[S + 4 + L:].copy(), stamp))
+                                          stored[S + 4:S + 4 + L].copy(), stored[S + 4 + L:].copy(), stamp,
+                                          solved.predicted_v if solved is not None and t == stamp else None))
             return
         # Drake invalidates this cache when the simulator re-sets the time between a step's publish and its
         # discrete update (same time, same state): solve once per state and time.
@@ -320,6 +328,10 @@ class InverseDynamicsController(LeafSystem):
         self._memo = (key, result)
         value.set_value(result)
 
+    def _calc_predicted_velocities(self, context: Context, out) -> None:
+        v = self._result(context).predicted_v
+        out.SetFromVector(np.full(self._nv, np.nan) if v is None else v)
+
     def _update(self, context: Context, discrete_state) -> None:
         r = self._result(context)
         S = self._S
@@ -327,6 +339,16 @@ class InverseDynamicsController(LeafSystem):
         new = np.concatenate([r.activations, [stored[S] + float(r.failed), r.solve_time, float(r.failed),
                                               context.get_time()], r.tracking_error, r.jrf_G])
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(new)
+
+    def seed_contact_results(self, root_context: Context, contact_results: ContactResults) -> None:
+        """Start the contact hold wired by :func:`AddInverseDynamicsController` (``contact_hold``) from
+        ``contact_results`` (the plant's at the initial state) instead of none: without it the first
+        solve, and the initial :meth:`static_activations`, miss the scapulothoracic contact and let the
+        scapula fall into the thorax (measured: AI at 18 m/s² in the first step at rest)."""
+        hold = getattr(self, "contact_hold", None)
+        if hold is None:
+            raise RuntimeError("seed_contact_results needs the controller wired by AddInverseDynamicsController")
+        hold.GetMyMutableContextFromRoot(root_context).SetAbstractState(0, contact_results)
 
     def static_activations(self, context: Context) -> np.ndarray:
         """The activations the QP picks at the state in ``context`` with bounds [0, 1] (no activation
@@ -384,22 +406,11 @@ class InverseDynamicsController(LeafSystem):
             tau += g * (-lig.stiffness() * (length - lig.distance()))
             rows.append(g)
             gains.append(h * h * lig.stiffness() + h * lig.damping())
-        # contacts of the last step: their force as an estimate, their stiffness implicit
-        contacts: ContactResults = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else None
-        if contacts is not None:
-            k_c = self._settings.contact_stiffness
-            for i in range(contacts.num_point_pair_contacts()):
-                info = contacts.point_pair_contact_info(i)
-                f_B = info.contact_force()
-                if not np.linalg.norm(f_B) > 0:
-                    continue
-                p = info.contact_point()
-                n_BA = info.point_pair().nhat_BA_W
-                JA = self._point_jacobian(info.bodyA_index(), p)
-                JB = self._point_jacobian(info.bodyB_index(), p)
-                tau += JB.T @ f_B - JA.T @ f_B
-                rows.append(n_BA @ (JA - JB))
-                gains.append(h * (h + self._settings.contact_relaxation_time) * k_c)
+        # contacts of the last step, as SAP's compliant contact (frictionless, sdf/shoulder.sdf)
+        for g, force in self._contact_terms(context, v):
+            tau += g * force
+            rows.append(g)
+            gains.append(h * (h + self._settings.contact_relaxation_time) * self._settings.contact_stiffness)
 
         v0, P = velocity_prediction(
             M, v, h, tau, B, damping=self._damping,
@@ -470,6 +481,29 @@ class InverseDynamicsController(LeafSystem):
         jrf = jrf_affine[0] + jrf_affine[1] @ a if jrf_affine is not None else np.zeros(3)
         return ControlResult(a, failed, solve_time, np.linalg.norm(p_target - p_now, axis=1), jrf, t, v0 + P @ a)
 
+    def _contact_terms(self, context: Context, v: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """Per scapulothoracic contact of the last step: its normal row ``g`` (separation velocity
+        ``g v``, m/s) and the normal force (N) it carries at the current state before this step's
+        velocity change: SAP's ``k (d − h gᵀv) − k (h + τ_d) gᵀv⁺`` with the penetration ``d`` at the
+        last step's start, so the constant part is ``k (d − h gᵀv)`` and the ``v⁺`` part stays implicit
+        (the gains). Using the last step's *force* instead counts its dissipation ``k τ_d gᵀv`` once more,
+        a damping the next step does not have: measured, the controller then pressed the scapula into
+        the thorax with the serratus anterior (0.5 kN within 40 ms at rest) until a contact let go."""
+        if not self._contact_port.HasValue(context):
+            return []
+        contacts: ContactResults = self._contact_port.Eval(context)
+        k_c, h = self._settings.contact_stiffness, self._h
+        terms = []
+        for i in range(contacts.num_point_pair_contacts()):
+            info = contacts.point_pair_contact_info(i)
+            pair = info.point_pair()
+            p = info.contact_point()
+            g = pair.nhat_BA_W @ (self._point_jacobian(info.bodyA_index(), p) - self._point_jacobian(info.bodyB_index(), p))
+            depth_now = pair.depth - h * float(g @ v)
+            if depth_now > 0:
+                terms.append((g, k_c * depth_now))
+        return terms
+
     def _point_jacobian(self, body_index, p_WP: np.ndarray) -> np.ndarray:
         plant, pc = self._plant, self._plant_context
         frame = plant.get_body(body_index).body_frame()
@@ -539,4 +573,5 @@ def AddInverseDynamicsController(
     hold.set_name(f"{name}_contact_hold")
     builder.Connect(plant.get_contact_results_output_port(), hold.get_input_port())
     builder.Connect(hold.get_output_port(), controller.GetInputPort("contact_results"))
+    controller.contact_hold = hold
     return controller

@@ -1,0 +1,100 @@
+"""The controller's one-step prediction with a compliant (SAP) contact: v⁺ as the plant computes it.
+
+A 1 kg ball on a vertical slider rests on the ground, compliant and frictionless as the
+scapulothoracic contact (sdf/shoulder.sdf), pushed into it by a line muscle. The
+controller predicts each step's velocity from the last step's contact (penetration and
+normal); the plant's SAP step must give the same velocity. Counting the last step's
+contact force as known (its dissipation included) missed by k τ_d v_n h / m: 0.1 m/s here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.geometry import Box, ProximityProperties, Sphere
+from pydrake.geometry import AddContactMaterial
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction, DiscreteContactApproximation
+from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from shoulder_drake.systems.inverse_dynamics_controller import AddInverseDynamicsController, ControllerSettings
+from shoulder_drake.systems.line_muscles import LineMuscle, LineMuscles
+
+RADIUS, H = 0.05, 1e-3
+STIFFNESS, RELAXATION = 1e6, 1e-3  # per geometry, as in sdf/shoulder.sdf: the pair has 5e5 N/m (in series), 2 ms
+
+
+class HoldTarget(LeafSystem):
+    """The ball centre held at a height, at rest."""
+
+    def __init__(self, height):
+        super().__init__()
+        self.DeclareVectorOutputPort("p", 3, lambda c, out: out.SetFromVector([0.0, height, 0.0]))
+        self.DeclareVectorOutputPort("v", 3, lambda c, out: out.SetFromVector(np.zeros(3)))
+
+
+def _contact_properties():
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=None, point_stiffness=STIFFNESS, friction=CoulombFriction(0.0, 0.0),
+                       properties=props)
+    props.AddProperty("material", "relaxation_time", RELAXATION)
+    return props
+
+
+def build(target_height):
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, H)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+    plant.SetUseSampledOutputPorts(False)  # as the shoulder model: contact results of the step from the current state
+    ball = plant.AddRigidBody("ball", SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(RADIUS)))
+    plant.AddJoint(PrismaticJoint("slider", plant.world_frame(), ball.body_frame(), [0, 1, 0]))
+    plant.RegisterCollisionGeometry(ball, RigidTransform(), Sphere(RADIUS), "ball", _contact_properties())
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0, -0.5, 0]), Box(1, 1, 1), "ground",
+                                    _contact_properties())
+    plant.mutable_gravity_field().set_gravity_vector([0, -9.81, 0])
+    plant.Finalize()
+    pull = LineMuscle("depressor", plant.world_body(), (0.0, -0.3, 0.0), ball, (0.0, 0.0, 0.0), 100.0)
+    lines = builder.AddSystem(LineMuscles(plant, [pull]))
+    builder.Connect(plant.get_body_poses_output_port(), lines.GetInputPort("body_poses"))
+    builder.Connect(lines.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    target = builder.AddSystem(HoldTarget(target_height))
+    controller = AddInverseDynamicsController(
+        builder, plant, {"centre": ball.body_frame()}, lines.segment_names,
+        target_positions_port=target.GetOutputPort("p"), target_velocities_port=target.GetOutputPort("v"),
+        muscle_basis_port=lines.GetOutputPort("muscle_basis"),
+        settings=ControllerSettings(body_weights={"ball": 1.0}, activation_weight=1e-6,
+                                    contact_stiffness=STIFFNESS / 2, contact_relaxation_time=2 * RELAXATION),
+    )
+    builder.Connect(controller.GetOutputPort("activations"), lines.GetInputPort("activations"))
+    return builder.Build(), plant, controller
+
+
+@pytest.mark.parametrize("v0", [-0.2, 0.0, 0.05])
+def test_predicted_velocity_matches_the_sap_step_in_contact(v0):
+    # target 1 mm into the ground: the muscle presses the ball in and the contact stays active
+    diagram, plant, controller = build(RADIUS - 1e-3)
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, [RADIUS - 2e-4])
+    plant.SetVelocities(plant_context, [v0])
+    controller_context = controller.GetMyContextFromRoot(context)
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    errors, forces, activations = [], [], []
+    for k in range(40):
+        simulator.AdvanceTo(k * H)
+        predicted = controller.GetOutputPort("predicted_velocities").Eval(controller_context).copy()
+        activations.append(controller.GetOutputPort("activations").Eval(controller_context)[0])
+        contacts = plant.get_contact_results_output_port().Eval(plant_context)
+        forces.append(sum(np.linalg.norm(contacts.point_pair_contact_info(i).contact_force())
+                          for i in range(contacts.num_point_pair_contacts())))
+        simulator.AdvanceTo((k + 1) * H)
+        if k >= 1:  # the first step has no last step's contact to go by
+            errors.append(abs(plant.GetVelocities(plant_context)[0] - predicted[0]))
+    forces = np.array(forces)
+    assert np.all(forces[1:] > 0), "the contact must stay active for the comparison"
+    assert max(activations) > 0.05, "the muscle must take part"
+    # one step of a 1 kg ball: 1e-4 m/s is 0.1 N of force misjudged, against contact forces of order 10-100 N
+    assert max(errors) < 1e-4, f"prediction error up to {max(errors):.2e} m/s (contact {forces.min():.1f}-{forces.max():.1f} N)"
