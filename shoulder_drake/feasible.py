@@ -93,9 +93,14 @@ class SkeletonIK:
     Args:
         model: the model (its plant is used with a private context).
         weights: landmark name -> weight (default 1 for every landmark on a moving body).
+        contact_spheres: the scapulothoracic contact spheres that keep the scapula on the thorax in the
+            IK, by landmark name ("TS", "AI"; default: all). A diagnostic: the gaps of all spheres are
+            still reported, so a path computed without one shows where that sphere would have to go
+            (``tools/scapulothoracic_admissibility.py``).
     """
 
-    def __init__(self, model, weights: Mapping[str, float] | None = None):
+    def __init__(self, model, weights: Mapping[str, float] | None = None,
+                 contact_spheres: tuple[str, ...] | list[str] | None = None):
         self.model = model
         self.plant = model.plant
         self.context = self.plant.CreateDefaultContext()
@@ -104,6 +109,14 @@ class SkeletonIK:
         self.weights = {n: float((weights or {}).get(n, 1.0)) for n in self.frames}
         self.ligaments = [self.plant.GetDistanceConstraintParams(self.context, cid) for cid in model.ligaments.values()]
         self.contact = ScapulothoracicGeometry.from_model(model)
+        names = [n.rsplit("contact_", 1)[-1] for n in self.contact.sphere_names]
+        if contact_spheres is None:
+            self.contact_active = np.ones(len(names), dtype=bool)
+        else:
+            unknown = set(contact_spheres) - set(names)
+            if unknown:
+                raise ValueError(f"unknown contact spheres {sorted(unknown)}; the model has {names}")
+            self.contact_active = np.array([n in contact_spheres for n in names])
         self.nq = self.plant.num_positions()
 
     def set(self, q: np.ndarray) -> None:
@@ -156,8 +169,9 @@ def _residuals(ik: SkeletonIK, q, targets, q_prev, continuity):
     jac.append(Jl / LIGAMENT_SCALE * 1e-3)
     g, Jg = ik.gaps()
     scale = np.where(g < 0, PENETRATION_SCALE, GLIDE_SCALE)
-    res.append(g / scale * 1e-3)
-    jac.append(Jg / scale[:, None] * 1e-3)
+    on = ik.contact_active
+    res.append(g[on] / scale[on] * 1e-3)
+    jac.append(Jg[on] / scale[on, None] * 1e-3)
     if q_prev is not None:
         res.append(continuity * (q - q_prev))
         jac.append(continuity * np.eye(len(q)))

@@ -96,6 +96,7 @@ def synthetic_target_motion(
     sample_rate: float = 50.0,
     hold_before: float = 0.0,
     hold_after: float = 0.0,
+    contact_spheres: tuple[str, ...] | None = None,
 ) -> TargetMotion:
     """The study's default motion, feasible for ``model``.
 
@@ -108,6 +109,8 @@ def synthetic_target_motion(
         sample_rate: frames per second of the IK (the target source interpolates with splines).
         hold_before: seconds at rest before the raise.
         hold_after: seconds at the peak after it.
+        contact_spheres: the contact spheres the IK keeps on the thorax (default all; a diagnostic,
+            :class:`~shoulder_drake.feasible.SkeletonIK`).
     """
     spec = spec or FlexionSpec()
     rest = rest_skeleton(model)
@@ -115,7 +118,7 @@ def synthetic_target_motion(
     end = start + spec.duration + hold_after
     n = max(int(round((end - spec.start_time) * sample_rate)) + 1, 2)
     times = np.linspace(spec.start_time, end, n)
-    ik = SkeletonIK(model, weights=SYNTHETIC_IK_WEIGHTS)
+    ik = SkeletonIK(model, weights=SYNTHETIC_IK_WEIGHTS, contact_spheres=contact_spheres)
     peak = spec.peak_elevation
     notes = []
     for _ in range(3):

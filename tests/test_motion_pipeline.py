@@ -87,3 +87,25 @@ def test_source_rejects_bad_input():
     bad[2, 1] = np.nan
     with pytest.raises(ValueError, match="finite"):
         MarkerTrajectorySource(t, {"EL": bad})
+
+
+def test_ik_contact_spheres_choose_which_spheres_keep_the_scapula_on_the_thorax(model):
+    """The AI target 50 mm inside the thorax: with both spheres the IK keeps the scapula out (AI gap
+    > -1 mm); without the AI sphere (the diagnostic of tools/scapulothoracic_admissibility.py) the
+    inferior angle follows its target into the ellipsoid, still reporting that sphere's gap."""
+    from shoulder_drake.feasible import SkeletonIK, feasible_paths
+
+    ik = SkeletonIK(model)
+    rest = model.plant.GetPositions(ik.context).copy()
+    targets = ik.landmarks(rest)
+    X_WT = model.plant.EvalBodyPoseInWorld(ik.context, model.bodies["thorax"])
+    X_WS = model.plant.EvalBodyPoseInWorld(ik.context, model.bodies["scapula"])
+    _, n_W, _ = ik.contact.gaps(X_WT, X_WS)  # outward normals at the TS and AI spheres
+    pushed = {n: (p - 0.05 * n_W[1] if n == "AI" else p)[None] for n, p in targets.items()}
+    held = feasible_paths(ik, np.zeros(1), pushed, q0=rest)
+    free = feasible_paths(SkeletonIK(model, contact_spheres=("TS",)), np.zeros(1), pushed, q0=rest)
+    assert held.gaps[0].min() > -1e-3, held.gaps[0]
+    assert free.gaps[0, 1] < held.gaps[0, 1] - 4e-3, (held.gaps[0], free.gaps[0])
+    assert free.residual["AI"][0] < held.residual["AI"][0] - 3e-3
+    with pytest.raises(ValueError, match="unknown contact spheres"):
+        SkeletonIK(model, contact_spheres=("XX",))
