@@ -65,3 +65,18 @@ def test_stability_constraint_keeps_the_predicted_jrf_in_the_glenoid():
     inside_hull = ray_cast_on_glenoid(jrf, p, hull).stable
     assert inside_hull.all(), f"{(~inside_hull).sum()} solved steps with the predicted JRF outside the glenoid"
     assert inside.mean() > 0.9
+
+
+def test_reverse_implant_holds_its_rest_posture():
+    """Regression: with the last step's contact force taken as known (its SAP dissipation counted twice),
+    the QP pressed the scapula into the thorax and ``intact+rev`` lost the arm within 0.2 s at the default
+    mesh (EL 189 mm off, summed activation 15, |JRF| 6.5 kN, measured). The default mesh is needed: the
+    coarse test mesh did not show it."""
+    scenario = Scenario.from_name("intact+rev", resolution="default")
+    sd, context, error, logs = run(scenario, end=0.2)
+    assert error is None, error
+    names = list(sd.landmark_names)
+    humerus = logs["tracking_error"].data()[[names.index(n) for n in ("GH", "EM", "EL")]]
+    assert humerus.max() < 0.01, f"humerus landmarks up to {humerus.max() * 1e3:.1f} mm off at rest"
+    assert logs["activations"].data().sum(axis=0).max() < 4.0
+    assert np.linalg.norm(logs["jrf_G"].data(), axis=0).max() < 1500.0
