@@ -33,7 +33,6 @@ default pose has it.
 from __future__ import annotations
 
 import csv
-import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +50,7 @@ from pydrake.multibody.tree import BallRpyJoint, Frame, RigidBody
 from pydrake.geometry import Mesh, SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from .paths import data_file
+from .paths import data_file, read_toml
 
 #: ISB landmark names (Wu et al. 2005), by body.
 LANDMARKS_BY_BODY = {
@@ -116,12 +115,7 @@ class ModelParameters:
     @classmethod
     def load(cls, path: Path | None = None) -> "ModelParameters":
         path = Path(path) if path is not None else data_file("model.toml")
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ModelDataError(f"{path}: model parameter file not found") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ModelDataError(f"{path}: not valid TOML: {err}") from None
+        data = read_toml(path, ModelDataError, "model parameter file")
 
         def get(table: dict, key: str, where: str) -> Any:
             if key not in table:

@@ -29,7 +29,6 @@ A bad file raises :class:`MuscleDataError` (a ``ValueError``) naming the file an
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from shoulder_drake.paths import data_file
+from shoulder_drake.paths import data_file, read_toml
 
 __all__ = [
     "BODIES",
@@ -271,13 +270,7 @@ def _check_keys(table: Any, required: Iterable[str], optional: Iterable[str], wh
 
 def _read(path: Path | str | None) -> tuple[dict, Path]:
     file = Path(path) if path is not None else data_file(DEFAULT_FILE)
-    try:
-        with open(file, "rb") as fh:
-            doc = tomllib.load(fh)
-    except OSError as exc:
-        raise MuscleDataError(f"{file}: cannot read: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise MuscleDataError(f"{file}: not valid TOML: {exc}") from exc
+    doc = read_toml(file, MuscleDataError, "muscle data file")
     where = _Where(file)
     for key in doc:
         if key not in ("format", "segments", "wrap_surfaces"):

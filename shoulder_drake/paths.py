@@ -9,6 +9,7 @@ absent, in which case :func:`reference_dir` returns ``None``.
 from __future__ import annotations
 
 import os
+import tomllib
 from importlib import resources
 from pathlib import Path
 
@@ -43,3 +44,17 @@ def reference_dir() -> Path | None:
         if path.is_dir():
             return path
     return None
+
+
+def read_toml(path: Path | str, error: type[Exception], what: str) -> dict:
+    """The TOML document at ``path``; a missing, unreadable or malformed file raises ``error`` with a
+    message that names the file (``what``: the kind of file, for the message)."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: cannot read {what}: file not found") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML: {exc}") from None

@@ -15,13 +15,13 @@ entirely. Custom scenarios come from a TOML file (:func:`load_scenarios`).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .analysis.study_io import REVERSE_SUFFIX, STUDY_SCENARIOS, TEAR_ABBREVIATIONS, parse_scenario_name
 from .model import DEFAULT_TIME_STEP, ReverseImplant
+from .paths import read_toml
 from .systems.inverse_dynamics_controller import ControllerSettings
 
 #: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). Along the fibres the
@@ -214,12 +214,7 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
         motion = "FLX01.trc"         # relative to this file
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: scenario file not found") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+    data = read_toml(path, ScenarioError, "scenario file")
     from .muscle_data import muscle_names
 
     muscles = tuple(muscle_names())

@@ -216,6 +216,8 @@ class InverseDynamicsController(LeafSystem):
         self._gravity = plant.gravity_field().gravity_vector()
         self._setup_qp()
         self._memo = None
+        #: the ZeroOrderHold feeding ``contact_results``, set by :func:`AddInverseDynamicsController`
+        self.contact_hold: ZeroOrderHold | None = None
         groups = {}
         for k, frame in enumerate(self._frames.values()):
             body = frame.body()
@@ -345,10 +347,9 @@ class InverseDynamicsController(LeafSystem):
         ``contact_results`` (the plant's at the initial state) instead of none: without it the first
         solve, and the initial :meth:`static_activations`, miss the scapulothoracic contact and let the
         scapula fall into the thorax (measured: AI at 18 m/s² in the first step at rest)."""
-        hold = getattr(self, "contact_hold", None)
-        if hold is None:
+        if self.contact_hold is None:
             raise RuntimeError("seed_contact_results needs the controller wired by AddInverseDynamicsController")
-        hold.GetMyMutableContextFromRoot(root_context).SetAbstractState(0, contact_results)
+        self.contact_hold.GetMyMutableContextFromRoot(root_context).SetAbstractState(0, contact_results)
 
     def static_activations(self, context: Context) -> np.ndarray:
         """The activations the QP picks at the state in ``context`` with bounds [0, 1] (no activation

@@ -16,21 +16,19 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from shoulder_drake.blemker import LAMBDA_OFL, P1, P2, SIGMA_MAX, fibre_stress
+from shoulder_drake.blemker import LAMBDA_OFL, P1, P2, SIGMA_MAX
 from shoulder_drake.membrane_fem import (
-    MATRIX_YOUNG, StiffnessPattern, assemble_forces, evaluate, fibre_stretch, internal_energy,
+    StiffnessPattern, assemble_forces, evaluate, fibre_stretch, internal_energy,
     internal_forces, line_coupling_stiffness, line_stretch, line_uniformity_modulus, make_elements,
     subset_elements,
 )
 from shoulder_drake.membrane_mesh import fibre_constant_thickness, loft_segment
 from shoulder_drake.membrane_step import (
-    MembraneState, SegmentSpec, build_model, membrane_loads, rest_state, settle,
+    MembraneState, SegmentSpec, build_model, membrane_loads,
 )
-from shoulder_drake.wrap_surfaces import WrapSet
 
-NO_SURF = WrapSet.from_surfaces([])
-NO_POSE = (np.zeros((0, 3, 3)), np.zeros((0, 3)))
-THICK = 0.01  # membrane thickness [m] (DESIGN §2 default)
+from membrane_patch import NO_POSE, NO_SURF, THICK, assert_uniaxial_transmission, hold_and_settle, strip_mesh
+
 
 # Where the fibre stiffness jumps (r = lambda / lambda_ofl): the active slope at r = 0.6 and 1.4
 # (Blemker's law is only C0 there) and the passive onset at r = 1 (slope 0 -> P1 P2). Forces are
@@ -197,19 +195,8 @@ def test_uniformity_energy_by_hand():
 
 
 def _strip_model(fibre_lines: bool, L=0.08, w=0.04, n_across=5, n_along=9):
-    mesh = loft_segment([[0, 0, 0], [0, 0, w]], [[L, 0, 0], [L, 0, w]], n_across, n_along)
-    return build_model([SegmentSpec("strip", mesh, thickness=THICK)], NO_SURF, fibre_lines=fibre_lines)
-
-
-def _hold_and_settle(model, lam, a, amp, seed=1):
-    """Ends held at stretch lambda along x, interior perturbed by ``amp`` [m], settled."""
-    st = rest_state(model)
-    x = st.x * np.array([lam, 1.0, 1.0])
-    rng = np.random.default_rng(seed)
-    x[model.interior] += rng.normal(scale=amp, size=(len(model.interior), 3))
-    st, n = settle(model, MembraneState(x, np.zeros_like(x)), *NO_POSE, np.array([a]), v_tol=1e-10)
-    assert n < 5000, "did not settle"
-    return st
+    return build_model([SegmentSpec("strip", strip_mesh(L, w, n_across, n_along), thickness=THICK)], NO_SURF,
+                       fibre_lines=fibre_lines)
 
 
 def test_descending_limb_strip_stays_uniform_only_with_lines():
@@ -221,7 +208,7 @@ def test_descending_limb_strip_stays_uniform_only_with_lines():
     for lines in (True, False):
         model = _strip_model(lines)
         assert (model.elements.line is not None) == lines
-        st = _hold_and_settle(model, lam, a, amp=2e-4)
+        st = hold_and_settle(model, lam, a, amp=2e-4)
         s = fibre_stretch(model.elements, st.x)
         spread[lines] = np.ptp(s) / s.mean()
     assert spread[True] < 0.01
@@ -235,16 +222,8 @@ def test_uniaxial_patch_with_lines(lam, a):
     L, w = 0.08, 0.04
     model = _strip_model(True, L, w)
     assert model.elements.line is not None
-    st = _hold_and_settle(model, lam, a, amp=2e-4)
-    f = membrane_loads(model, st, *NO_POSE).attached_force(np.array([a]))
-    F_ins = -f[model.attached_end == 1].sum(axis=0)
-    F_org = f[model.attached_end == 0].sum(axis=0)
-    expected = fibre_stress(lam, a) * THICK * w  # sigma_max t w (f_p + a f_a) / lambda_ofl
-    assert F_ins[0] == pytest.approx(expected, rel=0.01)
-    assert F_org[0] == pytest.approx(expected, rel=0.01)
-    # with the matrix's ~E (lambda - 1) t w added the agreement is much tighter
-    assert F_ins[0] == pytest.approx(expected + MATRIX_YOUNG * (lam - 1.0) * THICK * w, rel=2e-3)
-    assert np.abs(F_ins[1:]).max() < 1e-6 * expected
+    st = hold_and_settle(model, lam, a, amp=2e-4)
+    assert_uniaxial_transmission(model, st, lam, a, w)
 
 
 def _cross_sections(mesh, t):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from shoulder_drake.blemker import fibre_stress
-from shoulder_drake.membrane_fem import MATRIX_YOUNG, internal_forces
+from shoulder_drake.membrane_fem import internal_forces
 from shoulder_drake.membrane_mesh import loft_segment
 from shoulder_drake.membrane_step import (
     MembraneState, SegmentSpec, build_model, diagnostics, kinetic_energy, membrane_loads,
@@ -15,42 +15,19 @@ from shoulder_drake.membrane_step import (
 )
 from shoulder_drake.wrap_surfaces import WrapSet, WrapSurface, penetration
 
-NO_SURF = WrapSet.from_surfaces([])
-NO_POSE = (np.zeros((0, 3, 3)), np.zeros((0, 3)))
-THICK = 0.01
-
-
-def _strip(L=0.08, w=0.04, n_across=5, n_along=9):
-    """A flat strip along x (width along z): 4 x 8 quads by default."""
-    return loft_segment([[0, 0, 0], [0, 0, w]], [[L, 0, 0], [L, 0, w]], n_across, n_along)
-
+from membrane_patch import NO_POSE, NO_SURF, THICK, assert_uniaxial_transmission, hold_and_settle, strip_mesh
 
 # (lambda, a): active plateau, ascending limb, mixed, passive exponential branch only,
 # beyond lambda* (linear passive branch). All on stable (rising) parts of f_p + a f_a.
 @pytest.mark.parametrize("lam,a", [(1.05, 1.0), (0.9, 1.0), (1.2, 0.5), (1.3, 0.0), (1.6, 0.3)])
 def test_uniaxial_patch(lam, a):
     L, w = 0.08, 0.04
-    model = build_model([SegmentSpec("patch", _strip(L, w), thickness=THICK)], NO_SURF)
-    st = rest_state(model)
-    x = st.x * np.array([lam, 1.0, 1.0])  # rigid ends held at stretch lambda
-    rng = np.random.default_rng(1)
+    model = build_model([SegmentSpec("patch", strip_mesh(L, w), thickness=THICK)], NO_SURF)
     # perturb the interior (less at the force peak lambda = lambda_ofl, a = 1, where the
     # descending limb just beyond would let a large perturbation localise the strain)
-    amp = 1e-6 if lam == 1.05 else 2e-4
-    x[model.interior] += rng.normal(scale=amp, size=(len(model.interior), 3))
-    st, n = settle(model, MembraneState(x, np.zeros_like(x)), *NO_POSE, np.array([a]), v_tol=1e-10)
-    assert n < 5000
-    act = np.array([a])
-    f = membrane_loads(model, st, *NO_POSE).attached_force(act)
-    F_ins = -f[model.attached_end == 1].sum(axis=0)  # the insertion end is pulled towards -x
-    F_org = f[model.attached_end == 0].sum(axis=0)
-    expected = fibre_stress(lam, a) * THICK * w  # sigma_max t w (f_p + a f_a) / lambda_ofl
-    assert F_ins[0] == pytest.approx(expected, rel=0.01)
-    assert F_org[0] == pytest.approx(expected, rel=0.01)
-    # the isotropic matrix adds about E (lambda - 1) t w; with it the agreement is much tighter
-    assert F_ins[0] == pytest.approx(expected + MATRIX_YOUNG * (lam - 1.0) * THICK * w, rel=2e-3)
-    assert np.abs(F_ins[1:]).max() < 1e-6 * expected
-    d = diagnostics(model, st, *NO_POSE, act)
+    st = hold_and_settle(model, lam, a, amp=1e-6 if lam == 1.05 else 2e-4)
+    assert_uniaxial_transmission(model, st, lam, a, w)
+    d = diagnostics(model, st, *NO_POSE, np.array([a]))
     assert d.mean_stretch[0] == pytest.approx(lam, rel=1e-3)
 
 
@@ -221,7 +198,7 @@ def test_rigid_translation_is_not_damped():
 
 
 def test_attached_nodes_are_prescribed_and_diagnostics():
-    model = build_model([SegmentSpec("patch", _strip(), volume=0.08 * 0.04 * THICK)], NO_SURF)
+    model = build_model([SegmentSpec("patch", strip_mesh(), volume=0.08 * 0.04 * THICK)], NO_SURF)
     assert model.elements.thickness == pytest.approx(THICK)
     st = rest_state(model)
     xa = st.x[model.attached] * np.array([1.1, 1.0, 1.0])
@@ -272,7 +249,7 @@ def test_band_and_sparse_solvers_agree():
 
 
 def test_bad_inputs():
-    model = build_model([SegmentSpec("patch", _strip(), thickness=THICK)], NO_SURF)
+    model = build_model([SegmentSpec("patch", strip_mesh(), thickness=THICK)], NO_SURF)
     st = rest_state(model)
     xa = st.x[model.attached]
     with pytest.raises(ValueError, match="activation"):
@@ -282,14 +259,14 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="x_att"):
         step(model, st, xa[:-1], 0 * xa, *NO_POSE, np.array([0.5]))
     with pytest.raises(ValueError, match="wrap surface index"):
-        build_model([SegmentSpec("patch", _strip(), thickness=THICK, wrap_surfaces=(3,))], NO_SURF)
+        build_model([SegmentSpec("patch", strip_mesh(), thickness=THICK, wrap_surfaces=(3,))], NO_SURF)
     with pytest.raises(ValueError, match="thickness or volume"):
-        build_model([SegmentSpec("patch", _strip(), thickness=THICK, volume=1e-5)], NO_SURF)
+        build_model([SegmentSpec("patch", strip_mesh(), thickness=THICK, volume=1e-5)], NO_SURF)
 
 
 def test_optional_gravity_is_carried_by_the_attachments():
     g = np.array([0.0, -9.81, 0.0])
-    model = build_model([SegmentSpec("patch", _strip(), thickness=THICK)], NO_SURF, gravity=g)
+    model = build_model([SegmentSpec("patch", strip_mesh(), thickness=THICK)], NO_SURF, gravity=g)
     x = model.x_ref * np.array([1.02, 1.0, 1.0])
     st, n = settle(model, MembraneState(x, np.zeros_like(x)), *NO_POSE, np.array([0.3]), v_tol=1e-10)
     f = membrane_loads(model, st, *NO_POSE).attached_force(np.array([0.3]))
