@@ -94,7 +94,7 @@ class SkeletonIK:
         model: the model (its plant is used with a private context).
         weights: landmark name -> weight (default 1 for every landmark on a moving body).
         contact_spheres: the scapulothoracic contact spheres that keep the scapula on the thorax in the
-            IK, by landmark name ("TS", "AI"; default: all). A diagnostic: the gaps of all spheres are
+            IK, by name ("ST", "TS", "AI"; default: all). A diagnostic: the gaps of all spheres are
             still reported, so a path computed without one shows where that sphere would have to go
             (``tools/scapulothoracic_admissibility.py``).
     """

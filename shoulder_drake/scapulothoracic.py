@@ -1,8 +1,9 @@
 """The scapulothoracic contact geometry, for kinematics that need it without SceneGraph queries.
 
 The model (``sdf/shoulder.sdf``) keeps the scapula on the thorax by point
-contact between spheres on the scapula's medial border and an ellipsoid on the
-thorax. :class:`ScapulothoracicGeometry` reads those shapes from the model and
+contact between small spheres on the scapula and an ellipsoid on the thorax: one
+at Seth's scapulothoracic joint point (ST, touching at rest) and two backstops on
+the medial border (TS, AI). :class:`ScapulothoracicGeometry` reads those shapes from the model and
 gives the gap of each sphere (its surface's Euclidean distance to the
 ellipsoid, < 0 when it penetrates) and the outward normal, for inverse
 kinematics and for divergence checks.

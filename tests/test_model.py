@@ -90,6 +90,30 @@ def test_rest_pose_matches_reference(native, reference):
     assert p["PC"][0] > p["AC"][0] + 0.02 and p["PC"][1] < p["AC"][1] and p["PC"][2] < p["GH"][2]
 
 
+def test_scapulothoracic_contact_carries_the_scapula_at_seths_joint_point(native, reference):
+    """The ST sphere touches the thorax ellipsoid at rest at the point Seth's ScapulothoracicJoint keeps on
+    it (origin of its scapula_offset frame); the medial-border backstops TS and AI are clear of it."""
+    import xml.etree.ElementTree as ET
+
+    from shoulder_drake.scapulothoracic import ScapulothoracicGeometry
+
+    model, _, context, _ = native
+    root = ET.parse(reference / "seth2019" / "ThoracoscapularShoulderModel.osim").getroot()
+    joint = next(j for j in root.iter("ScapulothoracicJoint"))
+    frame = next(f for f in joint.iter("PhysicalOffsetFrame") if f.get("name") == "scapula_offset")
+    p_SO = np.array(frame.findtext("translation").split(), dtype=float)
+    geo = ScapulothoracicGeometry.from_model(model)
+    pc = model.plant.GetMyContextFromRoot(context)
+    X_WS = model.plant.EvalBodyPoseInWorld(pc, model.bodies["scapula"])
+    gaps, n_W, p_WC = geo.gaps(model.plant.EvalBodyPoseInWorld(pc, model.bodies["thorax"]), X_WS)
+    names = [n.rsplit("contact_", 1)[-1] for n in geo.sphere_names]
+    st = names.index("ST")
+    assert abs(gaps[st]) < 1e-6
+    p_W_touch = p_WC[st] - geo.sphere_radii[st] * n_W[st]  # the sphere's point on the ellipsoid
+    np.testing.assert_allclose(X_WS.inverse().multiply(p_W_touch), p_SO, atol=1e-6)
+    assert gaps[names.index("TS")] > 0.02 and gaps[names.index("AI")] > 0.02
+
+
 def test_glenoid_frame_faces_the_humeral_head(native):
     model, _, context, _ = native
     pc = model.plant.GetMyContextFromRoot(context)

@@ -7,8 +7,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from shoulder_drake.model import build_model
-from shoulder_drake.motion import marker_target_motion, synthetic_target_motion
-from shoulder_drake.synthetic_motion import FlexionSpec
+from shoulder_drake.motion import marker_target_motion, rest_skeleton, synthetic_target_motion
+from shoulder_drake.synthetic_motion import FlexionSpec, synthetic_flexion
 from shoulder_drake.systems.marker_trajectory_source import MarkerTrajectorySource
 
 
@@ -25,9 +25,9 @@ def synthetic(model):
 def test_flx01_becomes_feasible_paths(model, reference):
     motion = marker_target_motion(model, reference / "seth2019" / "motion" / "FLX01.trc", sample_rate=25)
     paths = motion.paths
-    # 14.8 mm with medial-border spheres that touch the thorax only at zero winging; 16.8 mm since they touch
-    # at the rest pose (9-11 mm larger radii, sdf/shoulder.sdf): the trial's scapula markers sit closer in.
-    assert paths.rms_residual_mm < 18.0, motion.summary()
+    # 14.6 mm on the Seth scapulothoracic point contact (16.8 mm when two medial-border spheres touching at
+    # the rest pose carried the scapula: they held it at its rest winging)
+    assert paths.rms_residual_mm < 15.0, motion.summary()
     assert np.degrees(motion.flexion.max()) >= 150.0, motion.summary()
     # the model's constraints hold along the paths
     assert np.abs(paths.ligament_strain).max() < 2e-4  # m
@@ -90,22 +90,23 @@ def test_source_rejects_bad_input():
 
 
 def test_ik_contact_spheres_choose_which_spheres_keep_the_scapula_on_the_thorax(model):
-    """The AI target 50 mm inside the thorax: with both spheres the IK keeps the scapula out (AI gap
-    > -1 mm); without the AI sphere (the diagnostic of tools/scapulothoracic_admissibility.py) the
-    inferior angle follows its target into the ellipsoid, still reporting that sphere's gap."""
+    """The Ludewig rhythm carried on to 160 deg brings the inferior angle down to the thorax: with every
+    sphere the IK stops it at its backstop (gaps > -1 mm); without the AI backstop (the diagnostic of
+    tools/scapulothoracic_admissibility.py) it follows its target into the ellipsoid, still reporting that
+    sphere's gap. At rest only the ST point touches."""
     from shoulder_drake.feasible import SkeletonIK, feasible_paths
 
     ik = SkeletonIK(model)
-    rest = model.plant.GetPositions(ik.context).copy()
-    targets = ik.landmarks(rest)
-    X_WT = model.plant.EvalBodyPoseInWorld(ik.context, model.bodies["thorax"])
-    X_WS = model.plant.EvalBodyPoseInWorld(ik.context, model.bodies["scapula"])
-    _, n_W, _ = ik.contact.gaps(X_WT, X_WS)  # outward normals at the TS and AI spheres
-    pushed = {n: (p - 0.05 * n_W[1] if n == "AI" else p)[None] for n, p in targets.items()}
-    held = feasible_paths(ik, np.zeros(1), pushed, q0=rest)
-    free = feasible_paths(SkeletonIK(model, contact_spheres=("TS",)), np.zeros(1), pushed, q0=rest)
-    assert held.gaps[0].min() > -1e-3, held.gaps[0]
-    assert free.gaps[0, 1] < held.gaps[0, 1] - 4e-3, (held.gaps[0], free.gaps[0])
-    assert free.residual["AI"][0] < held.residual["AI"][0] - 3e-3
+    names = [n.rsplit("contact_", 1)[-1] for n in ik.contact.sphere_names]
+    assert sorted(names) == ["AI", "ST", "TS"]
+    ai = names.index("AI")
+    chain = synthetic_flexion(np.linspace(0.0, 1.0, 11), rest_skeleton(model),
+                              FlexionSpec(peak_elevation=np.radians(160.0), duration=1.0))
+    held = feasible_paths(ik, chain.time, chain.landmarks)
+    free = feasible_paths(SkeletonIK(model, contact_spheres=("ST", "TS")), chain.time, chain.landmarks)
+    assert abs(held.gaps[0, names.index("ST")]) < 1e-4 and held.gaps[0, ai] > 0.03  # rest: ST touches
+    assert held.gaps.min() > -1e-3, held.gaps[-1]
+    assert free.gaps[-1, ai] < held.gaps[-1, ai] - 4e-3, (held.gaps[-1], free.gaps[-1])
+    assert free.residual["AI"][-1] < held.residual["AI"][-1] - 3e-3
     with pytest.raises(ValueError, match="unknown contact spheres"):
         SkeletonIK(model, contact_spheres=("XX",))

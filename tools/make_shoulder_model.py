@@ -323,52 +323,60 @@ def ellipsoid_distance(p_E: np.ndarray, radii: np.ndarray) -> float:
     return d if outside else -d
 
 
-def unwinged_scapula(ref: Reference, R_TE, p_TE, radii):
-    """Pose of the scapula with the Seth scapulothoracic joint's winging set to zero.
+#: Radius of the scapulothoracic contact spheres (m). Physical argument: they stand for points (Seth's
+#: joint keeps a point on the ellipsoid); a sphere's centre glides on the ellipsoid's offset surface, and
+#: its touching point moves over the sphere by r x (change of the scapula's angle to the normal), under
+#: 2 mm for the ~20 deg of Seth winging change in flexion at r = 5 mm, small against the ellipsoid's
+#: 83-200 mm semi-axes.
+CONTACT_SPHERE_RADIUS = 0.005
 
-    Seth's ScapulothoracicJoint keeps the origin of its scapula frame (`scapula_offset`) on the thoracic
-    ellipsoid; with winging = 0 that frame's z axis is the ellipsoid's normal there (its x-y plane, "the
-    scapula plane", is tangent to the thoracic surface). The osim default pose has winging = 0.274 rad
-    (15.7 deg): there the z axis stands 15.4 deg off the normal. Rotating the scapula about the axis through
-    the contact point perpendicular to both brings it back to zero winging.
 
-    Returns:
-        (R_WS, p_WS) of the unwinged scapula, and the rest-pose winging angle found (rad).
-    """
+def rest_winging(ref: Reference, R_TE, p_TE, radii) -> float:
+    """Angle (rad) between the z axis of Seth's scapulothoracic joint frame on the scapula and the ellipsoid
+    normal at its origin, at the rest pose: Seth's winging (0 = scapula plane tangent to the thorax)."""
     R_WS, p_WS = ref.X_WB("scapula")
     p_SO, o_SO = ref.joint_frame("scapulothoracic", "scapula_offset")
     z_W = R_WS @ body_fixed_xyz(o_SO)[:, 2]
-    p_WC = R_WS @ p_SO + p_WS
-    q = R_TE.T @ (p_WC - p_TE)
+    q = R_TE.T @ (R_WS @ p_SO + p_WS - p_TE)
     n_W = R_TE @ (q / radii**2)
-    n_W /= np.linalg.norm(n_W)
-    angle = math.acos(max(-1.0, min(1.0, z_W @ n_W)))
-    axis = np.cross(z_W, n_W)
-    axis /= np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
-    return R @ R_WS, R @ (p_WS - p_WC) + p_WC, angle
+    return math.acos(max(-1.0, min(1.0, float(z_W @ n_W / np.linalg.norm(n_W)))))
 
 
-def medial_border_contacts(ref: Reference, R_WE, p_WE, radii):
-    """Scapula contact points: the scapula-mesh vertices nearest the TS and AI markers (bony medial
-    border). Each gets the radius that makes it touch the thorax ellipsoid at the rest pose (the osim
-    default pose, a quiet-standing posture in which the medial border rests on the thorax through the
-    subscapularis and serratus anterior), i.e. its distance to the ellipsoid there. (A radius fitted to
-    the unwinged scapula, :func:`unwinged_scapula`, left the rest pose 9-11 mm off the thorax: a
-    posture no muscle can hold, as none pulls the blade off the ribs; the controller then co-contracted
-    at rest, measured ~1.9 kN GH reaction with the arm hanging.) Returns per point the vertex, the
-    radius, its distance from the marker, the gap it would have at zero winging and the rest winging."""
-    V, _ = ref.mesh("scapula")
+def scapulothoracic_contacts(ref: Reference, R_TE, p_TE, radii):
+    """The scapula's contact spheres on the thorax ellipsoid (scapula frame, m).
+
+    * ``ST``: Seth's scapulothoracic joint point (origin of the joint's ``scapula_offset`` frame), which
+      Seth's ScapulothoracicJoint keeps on the ellipsoid; it lies on it at the rest pose (the osim default
+      pose). The sphere touches the ellipsoid there: centre = point + r n (n the ellipsoid's outward
+      normal at the rest pose). As in Seth's model, winging and tilt about that point are left to the
+      muscles; unlike it, the contact is one-sided (the scapula may lift off).
+    * ``TS``, ``AI``: backstops on the bony medial border, the scapula-mesh vertices nearest the TS and
+      AI markers, radius r: the border may come down to the surface the ST point glides on, not through
+      it. At rest they are clear of it (the osim default scapula is winged, see :func:`rest_winging`).
+
+    Two spheres that touch at the rest pose (TS and AI, radii 30.8 and 43.6 mm: 2026-12 model) held the
+    scapula at its rest winging: the Ludewig 2009 rhythm then put the inferior angle inside the
+    ellipsoid from ~60 deg of flexion, and every study scenario lost its target at ~100 deg.
+
+    Returns:
+        ``{name: (centre (3,), radius, note)}``.
+    """
     R_WS, p_WS = ref.X_WB("scapula")
-    R_WU, p_WU, winging = unwinged_scapula(ref, R_WE, p_WE, radii)
-    out = {}
+    p_SO, _ = ref.joint_frame("scapulothoracic", "scapula_offset")
+    q = R_TE.T @ (R_WS @ p_SO + p_WS - p_TE)
+    gap = ellipsoid_distance(q, radii)
+    n_W = R_TE @ (q / radii**2)
+    n_S = R_WS.T @ (n_W / np.linalg.norm(n_W))
+    r = CONTACT_SPHERE_RADIUS
+    out = {"ST": (p_SO + r * n_S, r, f"Seth ScapulothoracicJoint scapula_offset origin {fmt(p_SO)}, "
+                                     f"{gap * 1e3:.3f} mm from the ellipsoid at rest; centre moved r along the normal")}
+    V, _ = ref.mesh("scapula")
     for name in ("ts", "ai"):
         _, p_S = ref.marker(name)
         v = V[np.argmin(np.linalg.norm(V - p_S, axis=1))]
-        radius = ellipsoid_distance(R_WE.T @ (R_WS @ v + p_WS - p_WE), radii)
-        unwinged_gap = ellipsoid_distance(R_WE.T @ (R_WU @ v + p_WU - p_WE), radii) - radius
-        out[name.upper()] = (v, radius, float(np.linalg.norm(v - p_S)), unwinged_gap, winging)
+        clearance = ellipsoid_distance(R_TE.T @ (R_WS @ v + p_WS - p_TE), radii) - r
+        out[name.upper()] = (v, r, f"medial-border backstop: scapula-mesh vertex {np.linalg.norm(v - p_S) * 1e3:.1f} mm "
+                                   f"from the Seth marker; {clearance * 1e3:.1f} mm clear of the ellipsoid at rest")
     return out
 
 
@@ -451,7 +459,8 @@ def generate(ref_root: Path, out_dir: Path) -> dict:
     R_TE = body_fixed_xyz(o_TE)
     st = [j for j in ref.osim.iter("ScapulothoracicJoint")][0]
     radii = vec(st.findtext("thoracic_ellipsoid_radii_x_y_z"))
-    contacts = medial_border_contacts(ref, R_TE, p_TE, radii)
+    contacts = scapulothoracic_contacts(ref, R_TE, p_TE, radii)
+    winging = rest_winging(ref, R_TE, p_TE, radii)
 
     # --- forearm + hand point mass (DESIGN §2): midway between EM and EL
     _, p_HEM = ref.marker("EpM")
@@ -533,21 +542,16 @@ def generate(ref_root: Path, out_dir: Path) -> dict:
                 w(visual_el(f"scapula_shape{k}", geom, pv, Rv))
             w(visual_el("glenoid_disc", "<cylinder><radius>0.012</radius><length>0.004</length></cylinder>",
                         p_SG, R_SG @ np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), rgba="0.6 0.6 0.9 1"))
-            w("      <!-- Medial-border contact points (DESIGN §3): the scapula-mesh vertices nearest the TS and AI")
-            w("           markers, each carrying a sphere that touches the thorax ellipsoid at the rest pose (the")
-            w("           osim default pose, quiet standing: the medial border rests on the thorax): its radius is")
-            w("           the point's distance to the ellipsoid there. The radius stands for the soft tissue")
-            w("           (subscapularis, serratus anterior) between bone and that surface and for the ellipsoid's")
-            w("           fit; the sphere centre glides on an offset surface of the ellipsoid, as TS and AI do on")
-            w("           the DSEM gliding ellipsoid (van der Helm 1994). With the Seth winging at zero")
-            w("           (tools/make_shoulder_model.py:unwinged_scapula) the spheres would overlap the surface by")
-            w("           the amounts given below. -->")
-            for name, (v, dist, off, gap, winging) in contacts.items():
-                w(f"      <!-- {name}: mesh vertex {off * 1e3:.1f} mm from the Seth marker; radius {dist * 1e3:.2f} mm; gap at"
-                  f" zero winging {gap * 1e3:.2f} mm (rest winging found: {math.degrees(winging):.1f} deg) -->")
+            w("      <!-- Scapulothoracic contact (DESIGN §3; tools/make_shoulder_model.py:scapulothoracic_contacts):")
+            w("           ST, Seth's scapulothoracic joint point, touches the thorax ellipsoid at rest and carries the")
+            w("           scapula on it, one-sided; winging and tilt about it are the muscles' (as in Seth 2019). TS and")
+            w("           AI are backstops on the bony medial border. Radius 5 mm: a point contact (see")
+            w(f"           CONTACT_SPHERE_RADIUS). Seth rest winging {math.degrees(winging):.1f} deg. -->")
+            for name, (v, r, note) in contacts.items():
+                w(f"      <!-- {name}: {note} -->")
                 w(f'      <collision name="contact_{name}">')
                 w(pose_el(v, None, indent="        "))
-                w(f"        <geometry><sphere><radius>{dist:.6f}</radius></sphere></geometry>")
+                w(f"        <geometry><sphere><radius>{r:.6f}</radius></sphere></geometry>")
                 w("        <drake:proximity_properties>")
                 w("          <drake:point_contact_stiffness>1e6</drake:point_contact_stiffness>")
                 w("          <drake:relaxation_time>0.001</drake:relaxation_time>")
@@ -628,7 +632,7 @@ def generate(ref_root: Path, out_dir: Path) -> dict:
     ] + [f"{y:.6f},{z:.6f}" for y, z in outline]
     (out_dir / "glenoid_outline.csv").write_text("\n".join(csv) + "\n")
     return {"glenoid": gl_info, "ligaments": {k: v[2] for k, v in ligs.items()},
-            "contacts": {k: {"radius_mm": v[1] * 1e3, "rest_gap_mm": v[3] * 1e3} for k, v in contacts.items()}, "PC": p_SPC.tolist(),
+            "contacts": {k: {"radius_mm": v[1] * 1e3, "centre_S": v[0].tolist()} for k, v in contacts.items()}, "PC": p_SPC.tolist(),
             "forearm_mass": m_forearm}
 
 
