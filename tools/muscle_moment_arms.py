@@ -1,0 +1,152 @@
+"""Moment arms of the membrane muscles that cross the GH joint, against the Seth 2019 lines they replace.
+
+At postures of the built-in synthetic flexion (its feasible paths), the membranes are settled with
+every segment at a probe activation (the membranes are independent, so this is each muscle's own
+state under that activation), and for each segment inserting on the humerus it prints:
+
+* ``F/Fmax``: the force per unit activation on its insertion nodes over its max_isometric_force;
+* the moment arm of that force about the GH centre (mm, moment per unit activation / force),
+  split into **elevation** (about e = h x y, h the humerus axis GH -> elbow centre, y up: + raises
+  the arm), **axial** (about h) and **plane** (about h x e: + swings the arm towards e);
+* the same for the Seth 2019 lines of the segment (``[segments.sources] grouping`` of
+  ``sdf/muscles.toml``): a straight segment from each line's last path point before the humerus to
+  its humeral point, force-weighted over the lines. Seth's wrap objects are not applied, so for the
+  cuff, which wraps the head, the Seth figure is only indicative.
+
+The basis the controller uses is the per-unit-activation force at the *current* membrane state, so
+it depends on the activation the membrane was settled under: the probe activation (default 0.2)
+stands for an active muscle; at 0 (slack, passive settling) moment arms come out smaller.
+
+Usage (needs ../shared/reference for the Seth lines)::
+
+    python tools/muscle_moment_arms.py [--elevations 17.5 60 100 125] [--activation 0.2]
+
+Measured (2026-12-12, default model and mesh, probe 0.2), elevation moment arm in mm, membrane / Seth:
+
+=====================  =========  =========  =========  =========
+segment                rest 17.5°    60°        100°       125°
+=====================  =========  =========  =========  =========
+deltoid anterior        -4 / +18  +20 / +37  +25 / +36  +25 / +30
+deltoid middle          +6 / +26  +11 / +25  +29 / +31  +31 / +32
+deltoid posterior      -28 / -17  -22 / -18  +30 /  -3  +30 /  +6
+supraspinatus          +23 / +13  +19 / +19  +10 / +16   +2 / +11
+infraspinatus          +15 /  +1  +12 /  +7   +9 / +12   +6 / +14
+pectoralis major stern -25 / -12  -35 /  -8  -48 / -18  -44 / -21
+=====================  =========  =========  =========  =========
+
+So at rest the membrane deltoid barely elevates the arm (the infraspinatus and supraspinatus do),
+and above 90° the posterior deltoid elevates where Seth's line does not (README, "Current state of
+the science").
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.tree import BodyIndex
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
+from shoulder_drake.membrane_step import membrane_loads, settle  # noqa: E402
+from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
+from shoulder_drake.scenario import Scenario  # noqa: E402
+
+
+def gh_axes(landmarks: dict[str, np.ndarray]) -> np.ndarray:
+    """Rows: elevation axis e, humerus axis h, plane axis h x e (world, unit)."""
+    h = 0.5 * (landmarks["EM"] + landmarks["EL"]) - landmarks["GH"]
+    h /= np.linalg.norm(h)
+    e = np.cross(h, [0.0, 1.0, 0.0])
+    e /= np.linalg.norm(e)
+    return np.array([e, h, np.cross(h, e)])
+
+
+def seth_lines(reference: Path) -> dict[str, tuple[float, list[tuple[str, np.ndarray]]]]:
+    """Seth muscle name -> (Fmax N, [(body, point in body frame)]), from derived/seth2019_muscles.csv."""
+    out = {}
+    with open(reference / "derived" / "seth2019_muscles.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            # fixed path points only (moving points, e.g. of the arm muscles, carry no coordinates here)
+            pts = [(b, np.array(xyz.split(), dtype=float))
+                   for b, xyz in re.findall(r"(?<![A-Za-z])PathPoint@(\w+):\(([-0-9.e ]+)\)", row["path"])]
+            out[row["name"]] = (float(row["max_isometric_force_N"]), pts)
+    return out
+
+
+def seth_moment_arm(lines, names, pose_of, p_WGH) -> np.ndarray | None:
+    """Force-weighted moment arm vector (m, world) of the named Seth lines' humeral segment about GH."""
+    total, weight = np.zeros(3), 0.0
+    for name in names:
+        fmax, pts = lines[name]
+        W = [pose_of(b).multiply(p) for b, p in pts]
+        i = next((j for j, (b, _) in enumerate(pts) if b == "humerus"), None)
+        if not i:
+            continue
+        u = (W[i - 1] - W[i]) / np.linalg.norm(W[i - 1] - W[i])
+        total += fmax * np.cross(W[i] - p_WGH, u)
+        weight += fmax
+    return total / weight if weight else None
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--elevations", type=float, nargs="+", default=[17.5, 60.0, 100.0, 125.0])
+    parser.add_argument("--activation", type=float, default=0.2, help="probe activation of every segment")
+    parser.add_argument("--resolution", default="default")
+    args = parser.parse_args(argv)
+    reference = reference_dir()
+    if reference is None:
+        print("needs ../shared/reference (or $SHOULDER_DRAKE_REFERENCE) for the Seth lines", file=sys.stderr)
+        return 2
+    lines = seth_lines(reference)
+    segments = tomllib.loads(data_file("muscles.toml").read_text())["segments"]
+    grouping = {s["name"]: re.search(r"Seth lines ([A-Za-z_, ]+);", s["sources"]["grouping"]).group(1).split(", ")
+                for s in segments}
+    fmax = {s["name"]: s["max_isometric_force"] for s in segments}
+
+    sd = build_scenario_diagram(Scenario.from_name("intact", resolution=args.resolution))
+    plant, membranes = sd.model.plant, sd.muscles.membranes
+    humerus = int(sd.model.bodies["humerus"].index())
+    crossing = [k for k, s in enumerate(sd.muscles.segments) if s.insertion_body == "humerus"]
+    elevation = np.degrees(sd.motion.flexion)
+    for target in args.elevations:
+        k = int(np.argmin(np.abs(elevation - target)))
+        context = sd.diagram.CreateDefaultContext()
+        pc = plant.GetMyMutableContextFromRoot(context)
+        plant.SetPositions(pc, sd.motion.paths.q[k])
+        poses = [plant.EvalBodyPoseInWorld(pc, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
+        mc = sd.membranes.GetMyMutableContextFromRoot(context)
+        sd.membranes.set_membrane_state(mc, sd.muscles.initial_state(poses, h=plant.time_step()))
+        a = np.full(len(membranes.segment_names), args.activation)
+        state, R_WS, p_WS = sd.membranes.current_state(mc)
+        state, _ = settle(membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
+        loads = membrane_loads(membranes, state, R_WS, p_WS, a)
+        landmarks = sd.model.landmark_positions(pc)
+        p_WGH = landmarks["GH"]
+        axes = gh_axes(landmarks)
+        print(f"humerothoracic elevation {elevation[k]:.1f} deg (probe activation {args.activation:g}); "
+              f"moment arms in mm: elevation / axial / plane")
+        print(f"  {'segment':28s} {'F/Fmax':>6s}   {'membrane':>17s}   {'Seth lines':>17s}")
+        for s in crossing:
+            name = membranes.segment_names[s]
+            on = (loads.attached_segment == s) & (loads.attached_end == 1)
+            F = loads.attached_active[on]
+            f = np.linalg.norm(F.sum(axis=0))
+            arm = axes @ np.cross(loads.attached_point[on] - p_WGH, F).sum(axis=0) / max(f, 1e-12) * 1e3
+            seth = seth_moment_arm(lines, grouping[name], lambda b: plant.EvalBodyPoseInWorld(pc, sd.model.bodies[b]),
+                                   p_WGH)
+            seth_txt = "—" if seth is None else " ".join(f"{x:+5.0f}" for x in axes @ seth * 1e3)
+            print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)}   {seth_txt}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
