@@ -8,7 +8,9 @@ state under that activation), and for each segment inserting on the humerus it p
 * the moment arm of that force about the GH centre (mm, moment per unit activation / force),
   split into **elevation** (about e = h x y, h the humerus axis GH -> elbow centre, y up: + raises
   the arm), **axial** (about h) and **plane** (about h x e: + swings the arm towards e);
-* the same for the Seth 2019 lines of the segment (``[segments.sources] grouping`` of
+* passive (all activations 0, settled again): the force on the insertion nodes (N), its elevation
+  moment (N m), the segment's mean fibre stretch, and the Seth lines' length over their length at rest;
+* the moment arms for the Seth 2019 lines of the segment (``[segments.sources] grouping`` of
   ``sdf/muscles.toml``): a straight segment from each line's last path point before the humerus to
   its humeral point, force-weighted over the lines. Seth's wrap objects are not applied, so for the
   cuff, which wraps the head, the Seth figure is only indicative.
@@ -19,7 +21,7 @@ stands for an active muscle; at 0 (slack, passive settling) moment arms come out
 
 Usage (needs ../shared/reference for the Seth lines)::
 
-    python tools/muscle_moment_arms.py [--elevations 17.5 60 100 125] [--activation 0.2]
+    python tools/muscle_moment_arms.py [--elevations 17.5 60 100 125 145] [--activation 0.2]
 
 Measured (2026-12-12, default model and mesh, probe 0.2), elevation moment arm in mm, membrane / Seth:
 
@@ -35,8 +37,10 @@ pectoralis major stern -25 / -12  -35 /  -8  -48 / -18  -44 / -21
 =====================  =========  =========  =========  =========
 
 So at rest the membrane deltoid barely elevates the arm (the infraspinatus and supraspinatus do),
-and above 90° the posterior deltoid elevates where Seth's line does not (README, "Current state of
-the science").
+and above 90° the posterior deltoid elevates where Seth's line does not. Passive: nearly all of the
+passive resistance to flexion is the sternal pectoralis major, mean fibre stretch 1.15 / 1.28 / 1.38
+at 100 / 125 / 145° (its Seth lines: 1.01 / 1.07 / 1.13), passive force 126 / 371 / 637 N, elevation
+moment −8 / −22 / −30 N m (README, "Current state of the science").
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.membrane_step import membrane_loads, settle  # noqa: E402
+from shoulder_drake.membrane_step import diagnostics, membrane_loads, settle  # noqa: E402
 from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
 from shoulder_drake.scenario import Scenario  # noqa: E402
 
@@ -81,6 +85,33 @@ def seth_lines(reference: Path) -> dict[str, tuple[float, list[tuple[str, np.nda
     return out
 
 
+def seth_length(lines, names, pose_of) -> float:
+    """Force-weighted mean length (m) of the named Seth lines through their fixed path points."""
+    total, weight = 0.0, 0.0
+    for name in names:
+        fmax, pts = lines[name]
+        W = np.array([pose_of(b).multiply(p) for b, p in pts])
+        total += fmax * float(np.sum(np.linalg.norm(np.diff(W, axis=0), axis=1)))
+        weight += fmax
+    return total / weight
+
+
+def settled_loads(sd, q, activation):
+    """Membrane loads and diagnostics at joint positions q, settled under one activation for every segment."""
+    plant, membranes = sd.model.plant, sd.muscles.membranes
+    context = sd.diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(pc, q)
+    poses = [plant.EvalBodyPoseInWorld(pc, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
+    mc = sd.membranes.GetMyMutableContextFromRoot(context)
+    sd.membranes.set_membrane_state(mc, sd.muscles.initial_state(poses, h=plant.time_step()))
+    a = np.full(len(membranes.segment_names), activation)
+    state, R_WS, p_WS = sd.membranes.current_state(mc)
+    state, _ = settle(membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
+    loads = membrane_loads(membranes, state, R_WS, p_WS, a)
+    return pc, loads, diagnostics(membranes, state, R_WS, p_WS, a, loads=loads)
+
+
 def seth_moment_arm(lines, names, pose_of, p_WGH) -> np.ndarray | None:
     """Force-weighted moment arm vector (m, world) of the named Seth lines' humeral segment about GH."""
     total, weight = np.zeros(3), 0.0
@@ -98,7 +129,7 @@ def seth_moment_arm(lines, names, pose_of, p_WGH) -> np.ndarray | None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--elevations", type=float, nargs="+", default=[17.5, 60.0, 100.0, 125.0])
+    parser.add_argument("--elevations", type=float, nargs="+", default=[17.5, 60.0, 100.0, 125.0, 145.0])
     parser.add_argument("--activation", type=float, default=0.2, help="probe activation of every segment")
     parser.add_argument("--resolution", default="default")
     args = parser.parse_args(argv)
@@ -117,34 +148,36 @@ def main(argv=None) -> int:
     humerus = int(sd.model.bodies["humerus"].index())
     crossing = [k for k, s in enumerate(sd.muscles.segments) if s.insertion_body == "humerus"]
     elevation = np.degrees(sd.motion.flexion)
+    rest_length = {}
     for target in args.elevations:
         k = int(np.argmin(np.abs(elevation - target)))
-        context = sd.diagram.CreateDefaultContext()
-        pc = plant.GetMyMutableContextFromRoot(context)
-        plant.SetPositions(pc, sd.motion.paths.q[k])
-        poses = [plant.EvalBodyPoseInWorld(pc, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
-        mc = sd.membranes.GetMyMutableContextFromRoot(context)
-        sd.membranes.set_membrane_state(mc, sd.muscles.initial_state(poses, h=plant.time_step()))
-        a = np.full(len(membranes.segment_names), args.activation)
-        state, R_WS, p_WS = sd.membranes.current_state(mc)
-        state, _ = settle(membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
-        loads = membrane_loads(membranes, state, R_WS, p_WS, a)
+        pc, loads, _ = settled_loads(sd, sd.motion.paths.q[k], args.activation)
+        pc0, passive, diag = settled_loads(sd, sd.motion.paths.q[k], 0.0)
+        pose_of = lambda b: plant.EvalBodyPoseInWorld(pc, sd.model.bodies[b])  # noqa: E731
         landmarks = sd.model.landmark_positions(pc)
         p_WGH = landmarks["GH"]
         axes = gh_axes(landmarks)
-        print(f"humerothoracic elevation {elevation[k]:.1f} deg (probe activation {args.activation:g}); "
-              f"moment arms in mm: elevation / axial / plane")
-        print(f"  {'segment':28s} {'F/Fmax':>6s}   {'membrane':>17s}   {'Seth lines':>17s}")
+        print(f"humerothoracic elevation {elevation[k]:.1f} deg: moment arms at probe activation {args.activation:g} "
+              f"(mm: elevation / axial / plane); passive (activation 0): force N, elevation moment N m, mean fibre "
+              f"stretch, and the Seth lines' length over their length at rest")
+        print(f"  {'segment':28s} {'F/Fmax':>6s}   {'membrane':>17s}   {'Seth lines':>17s}   "
+              f"{'passive':>7s} {'M_elev':>6s} {'stretch':>7s} {'Seth':>5s}")
         for s in crossing:
             name = membranes.segment_names[s]
             on = (loads.attached_segment == s) & (loads.attached_end == 1)
             F = loads.attached_active[on]
             f = np.linalg.norm(F.sum(axis=0))
             arm = axes @ np.cross(loads.attached_point[on] - p_WGH, F).sum(axis=0) / max(f, 1e-12) * 1e3
-            seth = seth_moment_arm(lines, grouping[name], lambda b: plant.EvalBodyPoseInWorld(pc, sd.model.bodies[b]),
-                                   p_WGH)
+            seth = seth_moment_arm(lines, grouping[name], pose_of, p_WGH)
             seth_txt = "—" if seth is None else " ".join(f"{x:+5.0f}" for x in axes @ seth * 1e3)
-            print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)}   {seth_txt}")
+            on0 = (passive.attached_segment == s) & (passive.attached_end == 1)
+            Fp = passive.attached_passive[on0]
+            m_elev = axes[0] @ np.cross(passive.attached_point[on0] - p_WGH, Fp).sum(axis=0)
+            length = seth_length(lines, grouping[name], pose_of)
+            rest_length.setdefault(name, length)
+            print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)}   {seth_txt}   "
+                  f"{np.linalg.norm(Fp.sum(axis=0)):7.0f} {m_elev:+6.1f} {diag.mean_stretch[s]:7.2f} "
+                  f"{length / rest_length[name]:5.2f}")
     return 0
 
 
