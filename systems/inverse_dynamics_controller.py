@@ -173,6 +173,23 @@ class ControlResult:
     predicted_v: np.ndarray | None = None  # the predicted next generalized velocities (diagnostics)
 
 
+@dataclass(frozen=True)
+class OneStepPrediction:
+    """The controller's model of one plant step (SI units, world frame).
+
+    Attributes:
+        v: (nv,) the current generalized velocities.
+        v0: (nv,) the next velocities with all activations zero.
+        P: (nv, S) their change per unit activation of each segment: v⁺ = v0 + P a.
+        landmark_jacobians: tracked landmark name -> (3, nv) translational Jacobian J (ṗ = J v).
+    """
+
+    v: np.ndarray
+    v0: np.ndarray
+    P: np.ndarray
+    landmark_jacobians: dict[str, np.ndarray]
+
+
 class InverseDynamicsController(LeafSystem):
     """The tracking QP as a discrete LeafSystem.
 
@@ -368,7 +385,32 @@ class InverseDynamicsController(LeafSystem):
         new[:self._S] = self.static_activations(context)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(new)
 
-    def _solve(self, context: Context, a_prev: np.ndarray, t: float, *, rate_bounds: bool = True) -> ControlResult:
+    def one_step_prediction(self, context: Context) -> "OneStepPrediction":
+        """The QP's model of the next plant step at the state in ``context``: v⁺ = v0 + P a, and the
+        tracked landmarks' Jacobians, so that a landmark's next velocity is ``J @ (v0 + P @ a)``. For
+        analyses of what any activation could do (``tools/hold_capacity.py``: a bounded least squares
+        over a ∈ [0, 1]); the ``predicted_velocities`` port gives v0 + P a for the activations chosen."""
+        v, _, v0, P = self._predict(context)
+        _, J_all = self._landmarks_now()
+        return OneStepPrediction(v, v0, P, {name: J_all[k] for k, name in enumerate(self._frames)})
+
+    def _landmarks_now(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Positions (L, 3) and (3, nv) Jacobians of the tracked landmarks at the private plant context,
+        one Drake call per body (all its landmarks at once)."""
+        plant, pc = self._plant, self._plant_context
+        world = plant.world_frame()
+        p_now = np.zeros((self._L, 3))
+        J_all = [None] * self._L
+        for body_frame, rows, p_BQ in self._landmark_groups:
+            p_now[rows] = plant.CalcPointsPositions(pc, body_frame, p_BQ, world).T
+            J = plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, body_frame, p_BQ, world, world)
+            for j, k in enumerate(rows):
+                J_all[k] = J[3 * j: 3 * j + 3]
+        return p_now, J_all
+
+    def _predict(self, context: Context):
+        """Set the private plant context to the input state; return (v, basis, v0, P): the predicted
+        next velocities are v⁺ = v0 + P a, with ligaments and contacts implicit as in SAP."""
         plant, pc = self._plant, self._plant_context
         x = self._state_port.Eval(context)
         plant.SetPositionsAndVelocities(pc, x)
@@ -418,20 +460,18 @@ class InverseDynamicsController(LeafSystem):
             constraint_rows=np.array(rows) if rows else None,
             constraint_gains=np.array(gains) if gains else None,
         )
+        return v, basis, v0, P
+
+    def _solve(self, context: Context, a_prev: np.ndarray, t: float, *, rate_bounds: bool = True) -> ControlResult:
+        v, basis, v0, P = self._predict(context)
+        pc, h = self._plant_context, self._h
 
         # landmark tracking
         p_target = self._p_port.Eval(context).reshape(-1, 3)
         v_target = self._v_port.Eval(context).reshape(-1, 3)
         a_target = (self._a_port.Eval(context).reshape(-1, 3) if self._a_port.HasValue(context)
                     else np.zeros_like(p_target))
-        # landmark positions and Jacobians, one Drake call per body (all its landmarks at once)
-        p_now = np.zeros((self._L, 3))
-        J_all = [None] * self._L
-        for body_frame, rows, p_BQ in self._landmark_groups:
-            p_now[rows] = plant.CalcPointsPositions(pc, body_frame, p_BQ, world).T
-            J = plant.CalcJacobianTranslationalVelocity(pc, kV, body_frame, p_BQ, world, world)
-            for j, k in enumerate(rows):
-                J_all[k] = J[3 * j: 3 * j + 3]
+        p_now, J_all = self._landmarks_now()
         if self._settings.tracking == "chase":
             v_star = landmark_velocity_targets(p_target, v_target, p_now, self._settings.chase_time)
         else:

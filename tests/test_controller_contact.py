@@ -98,3 +98,26 @@ def test_predicted_velocity_matches_the_sap_step_in_contact(v0):
     assert max(activations) > 0.05, "the muscle must take part"
     # one step of a 1 kg ball: 1e-4 m/s is 0.1 N of force misjudged, against contact forces of order 10-100 N
     assert max(errors) < 1e-4, f"prediction error up to {max(errors):.2e} m/s (contact {forces.min():.1f}-{forces.max():.1f} N)"
+
+
+def test_one_step_prediction_is_the_qps_model_of_the_step():
+    """v0 + P a at the QP's own activations is its predicted_velocities; the landmark row J (v0 + P a) is
+    the ball's vertical velocity; and one unit of the depressor pulls the ball down (P < 0)."""
+    diagram, plant, controller = build(RADIUS - 1e-3)
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, [RADIUS - 2e-4])
+    plant.SetVelocities(plant_context, [0.03])
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    simulator.AdvanceTo(5 * H)
+    controller_context = controller.GetMyContextFromRoot(context)
+    prediction = controller.one_step_prediction(controller_context)
+    a = controller.GetOutputPort("activations").Eval(controller_context)
+    predicted = controller.GetOutputPort("predicted_velocities").Eval(controller_context)
+    assert a[0] > 0.05
+    np.testing.assert_allclose(prediction.v0 + prediction.P @ a, predicted, atol=1e-12)
+    np.testing.assert_allclose(prediction.v, plant.GetVelocities(plant_context))
+    J = prediction.landmark_jacobians["centre"]
+    assert J.shape == (3, 1) and J[1, 0] == pytest.approx(1.0)
+    assert prediction.P.shape == (1, 1) and prediction.P[0, 0] < 0

@@ -1,0 +1,104 @@
+"""Can any activation hold a scenario's posture? A bounded least squares on the controller's own step model.
+
+At the scenario's initial state (the motion's first frame, the membranes settled under the static
+activations, as a study run starts), or after simulating it to ``--time``, the controller's one-step
+prediction v⁺ = v0 + P a (:meth:`InverseDynamicsController.one_step_prediction`) is asked to stop
+chosen landmarks: min ‖J (v0 + P a)‖ over a ∈ [0, 1] (``scipy.optimize.lsq_linear``), with no
+activation cost and no rate bounds. It prints, per landmark group, the residual landmark velocity after
+one step (mm/s; with all activations zero for comparison) and the activations used, and the residual
+of the same problem on all generalized velocities, per joint (rad/s).
+
+A residual well above zero means no activation pattern can hold that group in one step from this state:
+the muscles' directions (the membranes' current geometry) cannot balance the loads, whatever the
+controller's weights.
+
+Usage::
+
+    python tools/hold_capacity.py [--scenario ssp-ssc] [--time 0.0] [--resolution default]
+
+Measured (2026-12-12, default model and mesh, initial state):
+
+=============  =====================  ==============================  ==========================
+scenario       humerus (GH, EM, EL)   girdle (AC, AA, TS, AI, PC)     all
+=============  =====================  ==============================  ==========================
+ssp            0 mm/s                 AC 1.2 mm/s, others < 0.4       EM 6.2, AI 6.6 mm/s
+ssp-ssc        EM 1.5 mm/s (lat 1.0)  as ssp                          as ssp
+=============  =====================  ==============================  ==========================
+
+(zero activation: 10-17 mm/s at every landmark.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
+from shoulder_drake.scenario import Scenario  # noqa: E402
+
+GROUPS = {
+    "humerus": ("GH", "EM", "EL"),
+    "girdle": ("AC", "AA", "TS", "AI", "PC"),
+    "all": ("GH", "EM", "EL", "AC", "AA", "TS", "AI", "PC"),
+}
+
+
+def best_hold(prediction, names: tuple[str, ...]):
+    """The activations in [0, 1] that bring the named landmarks closest to rest after one step.
+
+    Returns:
+        (a, residual (len(names), 3) m/s, zero-activation velocities (len(names), 3) m/s).
+    """
+    J = np.vstack([prediction.landmark_jacobians[n] for n in names])
+    A, b = J @ prediction.P, -J @ prediction.v0
+    a = lsq_linear(A, b, bounds=(0.0, 1.0)).x
+    return a, (A @ a - b).reshape(-1, 3), (-b).reshape(-1, 3)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="ssp-ssc", help="a study scenario name")
+    parser.add_argument("--time", type=float, default=0.0, help="simulate to this time first (s)")
+    parser.add_argument("--resolution", default="default")
+    args = parser.parse_args(argv)
+    sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=args.resolution))
+    context = sd.create_initial_context()
+    if args.time > 0:
+        from pydrake.systems.analysis import Simulator
+
+        simulator = Simulator(sd.diagram, context)
+        simulator.Initialize()
+        simulator.AdvanceTo(args.time)
+    controller = sd.controller
+    prediction = controller.one_step_prediction(controller.GetMyContextFromRoot(context))
+    segments = sd.muscles.segment_names
+    print(f"{args.scenario} at t = {args.time:g} s: one step ({sd.model.plant.time_step() * 1e3:g} ms), "
+          f"landmark velocity after it (mm/s), best a in [0, 1] vs a = 0")
+    for group, names in GROUPS.items():
+        a, residual, free = best_hold(prediction, names)
+        print(f"  hold {group:8s}: " + "  ".join(
+            f"{n} {np.linalg.norm(r) * 1e3:5.2f} ({np.linalg.norm(f) * 1e3:5.1f})" for n, r, f in zip(names, residual, free)))
+        used = sorted(zip(a, segments), reverse=True)
+        print("      a: " + " ".join(f"{s}={x:.2f}" for x, s in used if x > 0.01))
+    a = lsq_linear(prediction.P, -prediction.v0, bounds=(0.0, 1.0)).x
+    residual = prediction.P @ a + prediction.v0
+    plant = sd.model.plant
+    rows = []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities():
+            k = joint.velocity_start()
+            rows.append(f"{joint.name()} {np.round(residual[k:k + joint.num_velocities()], 4).tolist()}")
+    print("  hold every generalized velocity, residual (rad/s): " + "; ".join(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
