@@ -331,15 +331,25 @@ def ellipsoid_distance(p_E: np.ndarray, radii: np.ndarray) -> float:
 CONTACT_SPHERE_RADIUS = 0.005
 
 
+def seth_st_point(ref: Reference, R_TE, p_TE, radii):
+    """Seth's scapulothoracic joint point at the rest pose: its position in the scapula frame (origin of
+    the joint's ``scapula_offset`` frame), its position in the ellipsoid frame, and the ellipsoid's unit
+    outward normal there (world)."""
+    R_WS, p_WS = ref.X_WB("scapula")
+    p_SO, _ = ref.joint_frame("scapulothoracic", "scapula_offset")
+    q = R_TE.T @ (R_WS @ p_SO + p_WS - p_TE)
+    n_W = R_TE @ (q / radii**2)
+    return p_SO, q, n_W / np.linalg.norm(n_W)
+
+
 def rest_winging(ref: Reference, R_TE, p_TE, radii) -> float:
     """Angle (rad) between the z axis of Seth's scapulothoracic joint frame on the scapula and the ellipsoid
     normal at its origin, at the rest pose: Seth's winging (0 = scapula plane tangent to the thorax)."""
-    R_WS, p_WS = ref.X_WB("scapula")
-    p_SO, o_SO = ref.joint_frame("scapulothoracic", "scapula_offset")
+    R_WS, _ = ref.X_WB("scapula")
+    _, o_SO = ref.joint_frame("scapulothoracic", "scapula_offset")
+    _, _, n_W = seth_st_point(ref, R_TE, p_TE, radii)
     z_W = R_WS @ body_fixed_xyz(o_SO)[:, 2]
-    q = R_TE.T @ (R_WS @ p_SO + p_WS - p_TE)
-    n_W = R_TE @ (q / radii**2)
-    return math.acos(max(-1.0, min(1.0, float(z_W @ n_W / np.linalg.norm(n_W)))))
+    return math.acos(max(-1.0, min(1.0, float(z_W @ n_W))))
 
 
 def scapulothoracic_contacts(ref: Reference, R_TE, p_TE, radii):
@@ -362,11 +372,9 @@ def scapulothoracic_contacts(ref: Reference, R_TE, p_TE, radii):
         ``{name: (centre (3,), radius, note)}``.
     """
     R_WS, p_WS = ref.X_WB("scapula")
-    p_SO, _ = ref.joint_frame("scapulothoracic", "scapula_offset")
-    q = R_TE.T @ (R_WS @ p_SO + p_WS - p_TE)
+    p_SO, q, n_W = seth_st_point(ref, R_TE, p_TE, radii)
     gap = ellipsoid_distance(q, radii)
-    n_W = R_TE @ (q / radii**2)
-    n_S = R_WS.T @ (n_W / np.linalg.norm(n_W))
+    n_S = R_WS.T @ n_W
     r = CONTACT_SPHERE_RADIUS
     out = {"ST": (p_SO + r * n_S, r, f"Seth ScapulothoracicJoint scapula_offset origin {fmt(p_SO)}, "
                                      f"{gap * 1e3:.3f} mm from the ellipsoid at rest; centre moved r along the normal")}

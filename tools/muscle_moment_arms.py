@@ -145,14 +145,17 @@ def main(argv=None) -> int:
 
     sd = build_scenario_diagram(Scenario.from_name("intact", resolution=args.resolution))
     plant, membranes = sd.model.plant, sd.muscles.membranes
-    humerus = int(sd.model.bodies["humerus"].index())
     crossing = [k for k, s in enumerate(sd.muscles.segments) if s.insertion_body == "humerus"]
     elevation = np.degrees(sd.motion.flexion)
-    rest_length = {}
+    rest_context = plant.CreateDefaultContext()
+    plant.SetPositions(rest_context, sd.motion.paths.q[0])  # the motion starts at the rest pose
+    rest_length = {membranes.segment_names[s]: seth_length(
+        lines, grouping[membranes.segment_names[s]], lambda b: plant.EvalBodyPoseInWorld(rest_context, sd.model.bodies[b]))
+        for s in crossing}
     for target in args.elevations:
         k = int(np.argmin(np.abs(elevation - target)))
         pc, loads, _ = settled_loads(sd, sd.motion.paths.q[k], args.activation)
-        pc0, passive, diag = settled_loads(sd, sd.motion.paths.q[k], 0.0)
+        _, passive, diag = settled_loads(sd, sd.motion.paths.q[k], 0.0)
         pose_of = lambda b: plant.EvalBodyPoseInWorld(pc, sd.model.bodies[b])  # noqa: E731
         landmarks = sd.model.landmark_positions(pc)
         p_WGH = landmarks["GH"]
@@ -174,7 +177,6 @@ def main(argv=None) -> int:
             Fp = passive.attached_passive[on0]
             m_elev = axes[0] @ np.cross(passive.attached_point[on0] - p_WGH, Fp).sum(axis=0)
             length = seth_length(lines, grouping[name], pose_of)
-            rest_length.setdefault(name, length)
             print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)}   {seth_txt}   "
                   f"{np.linalg.norm(Fp.sum(axis=0)):7.0f} {m_elev:+6.1f} {diag.mean_stretch[s]:7.2f} "
                   f"{length / rest_length[name]:5.2f}")
