@@ -25,7 +25,6 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--times", default="0.3,1.0,1.6", help="simulated times (s) of the states timed")
     args = ap.parse_args(argv)
-    from pydrake.systems.analysis import Simulator
 
     from shoulder_drake.diagram import build_scenario_diagram
     from shoulder_drake.scenario import Scenario
@@ -38,7 +37,7 @@ def main(argv=None) -> int:
         sd = build_scenario_diagram(Scenario.from_name("intact", resolution=resolution,
                                                        controller=ControllerSettings(solver=solver)))
         context = sd.create_initial_context()
-        simulator = Simulator(sd.diagram, context)
+        simulator = sd.create_simulator(context)
         simulator.Initialize()
         cc = sd.controller.GetMyContextFromRoot(context)
         total, solve = [], []

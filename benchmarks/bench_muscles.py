@@ -1,17 +1,18 @@
 """Time one step of the MembraneMuscles system: the full default set of 19 segments on the skeleton.
 
-One "muscle step" is what a plant step costs on the muscle side: the system's discrete update (one
+One "muscle step" is what a plant step costs on the muscle side: the membranes now (one
 linearly-implicit membrane step, :func:`shoulder_drake.membrane_step.step`, with the attachments and
-wrap surfaces moved to the bones' predicted poses) plus one evaluation of its ``spatial_forces`` and
-``muscle_basis`` outputs at the new state (:func:`shoulder_drake.membrane_step.membrane_loads` and the
-conversion to spatial forces at the body origins). The bones are held at the rest pose (the system's
+wrap surfaces at the bones' poses), its ``spatial_forces`` and ``muscle_basis`` outputs
+(:func:`shoulder_drake.membrane_step.membrane_loads` and the conversion to spatial forces at the body
+origins), its ``coupling_lines`` (:mod:`shoulder_drake.membrane_coupling`, the implicit stiffness the plant
+carries) and the discrete update that stores the state. The bones are held at the rest pose (the system's
 pose and velocity inputs fixed to the plant's default context, all joint positions zero) and every
 segment is activated at 0.2 from the first step on, so the membranes first contract onto their wrap
 surfaces and then settle, as at the start of a simulation. The first ``--warmup`` steps are run but
 not timed.
 
 Prints, per resolution (nodes across the width, nodes from origin to insertion): ms per step (median
-and 95th percentile; the update and the outputs also apart), node, element and wrap-pair counts,
+and 95th percentile; the step with the forces and basis, and the coupling lines, also apart), node, element and wrap-pair counts,
 microseconds per element, and the machine's core count. Issue 3's target: <= 10 ms per step for the
 default resolution on a 2-core machine, cost growing linearly with the number of elements.
 
@@ -77,25 +78,28 @@ def time_resolution(resolution: tuple[int, int], steps: int, warmup: int) -> dic
     system.GetInputPort("activations").FixValue(context, np.full(len(muscles.segment_names), ACTIVATION))
     forces_port = system.GetOutputPort("spatial_forces")
     basis_port = system.GetOutputPort("muscle_basis")
-    t_update, t_outputs = [], []
+    lines_port = system.GetOutputPort("coupling_lines")
+    t_step, t_lines, t_total = [], [], []
     for k in range(warmup + steps):
-        a = time.perf_counter()
-        # the periodic update, as the simulator runs it each plant step
-        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
         context.SetTime(context.get_time() + TIME_STEP)
-        b = time.perf_counter()
-        forces_port.Eval(context)
+        a = time.perf_counter()
+        forces_port.Eval(context)  # the membranes now: the step, then the loads
         basis_port.Eval(context)
+        b = time.perf_counter()
+        lines_port.Eval(context)
         c = time.perf_counter()
+        # the periodic update, as the simulator runs it each plant step: stores the membranes now
+        context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+        d = time.perf_counter()
         if k >= warmup:
-            t_update.append(1e3 * (b - a))
-            t_outputs.append(1e3 * (c - b))
+            t_step.append(1e3 * (b - a))
+            t_lines.append(1e3 * (c - b))
+            t_total.append(1e3 * (d - a))
     m = muscles.membranes
     state = system.membrane_state(context)
     if not (np.all(np.isfinite(state.x)) and np.all(np.isfinite(state.v))):
         raise FloatingPointError(f"resolution {resolution}: the membranes diverged")
-    return {"update": np.array(t_update), "outputs": np.array(t_outputs),
-            "total": np.array(t_update) + np.array(t_outputs), "nodes": m.n_nodes,
+    return {"step": np.array(t_step), "lines": np.array(t_lines), "total": np.array(t_total), "nodes": m.n_nodes,
             "interior": len(m.interior), "elements": m.elements.n_elements, "pairs": len(m.pair_node),
             "segments": m.n_segments, "assemble_s": t_assemble}
 
@@ -121,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: os.cpu_count() = {os.cpu_count()}, {platform.processor() or platform.machine()}, "
           f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
     print(f"{'resolution':>10} {'segs':>4} {'nodes':>6} {'elements':>8} {'pairs':>6} | "
-          f"{'median':>7} {'p95':>7} ms/step | {'update':>7} {'outputs':>7} (median ms) | "
+          f"{'median':>7} {'p95':>7} ms/step | {'step':>7} {'lines':>7} (median ms) | "
           f"{'us/elem':>7} | assemble s")
     rows = []
     for res in args.resolutions:
@@ -130,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         med = float(np.median(r["total"]))
         print(f"{res[0]:>4} x {res[1]:<3} {r['segments']:>4} {r['nodes']:>6} {r['elements']:>8} {r['pairs']:>6} | "
               f"{med:7.2f} {np.percentile(r['total'], 95):7.2f} ms/step | "
-              f"{np.median(r['update']):7.2f} {np.median(r['outputs']):7.2f}             | "
+              f"{np.median(r['step']):7.2f} {np.median(r['lines']):7.2f}             | "
               f"{1e3 * med / r['elements']:7.2f} | {r['assemble_s']:.1f}", flush=True)
     if len(rows) >= 2:
         e = np.array([r["elements"] for r in rows], float)

@@ -2,8 +2,11 @@
 
     Scenario -> model (sdf + tears + implant) -> Diagram:
         MarkerTrajectorySource -> InverseDynamicsController -> activations -> MembraneMuscles
-        (bone poses in, spatial forces out) -> MultibodyPlant -> reaction forces -> JointLoadMonitor
+        (plant state in, spatial forces out) -> MultibodyPlant -> reaction forces -> JointLoadMonitor
         -> loggers
+    and, between the plant's steps (the simulator's monitor, :meth:`ScenarioDiagram.create_simulator`):
+        MembraneMuscles coupling lines -> the plant's coupling constraints (implicit membrane stiffness)
+        -> the loggers' forced publish
 
 :func:`build_scenario_diagram` assembles it; :func:`prepare_motion` makes the
 feasible targets for the scenario's model (the synthetic flexion by default, or
@@ -21,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from .model import ShoulderModel, build_model
@@ -32,6 +35,7 @@ from .synthetic_motion import FlexionSpec
 from .systems.inverse_dynamics_controller import AddInverseDynamicsController, GlenoidStability, InverseDynamicsController
 from .systems.joint_load_monitor import AddJointLoadMonitor, JointLoadMonitor
 from .systems.marker_trajectory_source import MarkerTrajectorySource
+from .systems.membrane_coupling import MembraneCoupling, coupling_slot_counts
 from .systems.membrane_muscles import AddMembraneMuscles, MembraneMuscles
 
 
@@ -48,6 +52,8 @@ class ScenarioDiagram:
         membranes, controller, source, monitor: the systems.
         logs: name -> VectorLogSink (logged every plant step).
         landmark_names: the tracked landmarks, in the controller's order.
+        coupling: writes the membranes' implicit stiffness lines into the plant before each step (None
+            without ``scenario.implicit_coupling``); :meth:`create_simulator` installs it.
     """
 
     scenario: Scenario
@@ -61,6 +67,7 @@ class ScenarioDiagram:
     monitor: JointLoadMonitor
     logs: dict[str, VectorLogSink]
     landmark_names: tuple[str, ...]
+    coupling: MembraneCoupling | None = None
 
     @property
     def end_time(self) -> float:
@@ -86,6 +93,8 @@ class ScenarioDiagram:
         context = self.diagram.CreateDefaultContext()
         plant = self.model.plant
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), self.initial_positions())
+        if self.coupling is not None:  # the pool is active by default; the monitor activates what it uses
+            self.coupling.deactivate_all(plant.GetMyMutableContextFromRoot(context))
         mc = self.membranes.GetMyMutableContextFromRoot(context)
         cc = self.controller.GetMyContextFromRoot(context)
         self.controller.seed_contact_results(
@@ -95,8 +104,28 @@ class ScenarioDiagram:
             state, R_WS, p_WS = self.membranes.current_state(mc)
             # 0.4 s of membrane time: 80 time constants of the membranes' 200 1/s mass damping
             settled, _ = settle(self.muscles.membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
-            self.membranes.set_membrane_state(mc, settled)
+            self.membranes.set_membrane_state(mc, settled, activations=a)
         return context
+
+    def create_simulator(self, context=None):
+        """A ``Simulator`` of the diagram from ``context`` (default :meth:`create_initial_context`) whose
+        monitor, before every step (at initialization and after each step), writes the membranes' coupling
+        lines into the plant (the implicit coupling; :mod:`shoulder_drake.systems.membrane_coupling`) and
+        then logs (the ``logs`` record on that forced publish only). Simulate a scenario with this, not a
+        bare ``Simulator``: without the monitor the plant keeps the coupling constraints it was last
+        given, and nothing is logged."""
+        from pydrake.systems.analysis import Simulator
+
+        context = context if context is not None else self.create_initial_context()
+        simulator = Simulator(self.diagram, context)
+        diagram = self.diagram
+
+        def log(root_context):
+            diagram.ForcedPublish(root_context)
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(self.coupling.monitor(self.membranes, then=log) if self.coupling is not None else log)
+        return simulator
 
 
 def prepare_motion(model: ShoulderModel, scenario: Scenario) -> TargetMotion:
@@ -115,10 +144,21 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         motion: precomputed targets for this scenario's model (default: :func:`prepare_motion`).
     """
     builder = DiagramBuilder()
-    model = build_model(builder, scenario, time_step=scenario.time_step, mesh_dir=scenario.mesh_dir)
+    slots = {}
+    if scenario.implicit_coupling:
+        # The coupling constraints must exist before the plant is finalized, and how many a bone needs
+        # depends on the meshes: mesh on a first, bare model (same bodies and indices, 0.07 s to build).
+        bare = build_model(DiagramBuilder(), scenario, time_step=scenario.time_step)
+        muscles = assemble_muscles(bare, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles)
+        slots = coupling_slot_counts(muscles, bare.plant)
+    model = build_model(builder, scenario, time_step=scenario.time_step, mesh_dir=scenario.mesh_dir,
+                        coupling_slots=slots)
+    if not scenario.implicit_coupling:
+        muscles = assemble_muscles(model, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles)
     motion = motion if motion is not None else prepare_motion(model, scenario)
-    muscles = assemble_muscles(model, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles)
     membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0])
+    coupling = (MembraneCoupling(model.plant, model.coupling_slots, model.bodies["thorax"])
+                if scenario.implicit_coupling else None)
     names = tuple(n for n, f in model.landmark_frames.items() if f.body().name() != "thorax")
     source = builder.AddSystem(MarkerTrajectorySource(motion.times, motion.landmarks, motion.flexion, names=names))
     source.set_name("targets")
@@ -130,6 +170,8 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         muscle_basis_port=membranes.GetOutputPort("muscle_basis"),
         settings=scenario.controller,
         stability=GlenoidStability(model.joints["GH"], model.glenoid_frame, model.glenoid_outline),
+        coupling_port=membranes.GetOutputPort("coupling_lines") if coupling is not None else None,
+        ligaments=list(model.ligaments.values()),
     )
     builder.Connect(controller.GetOutputPort("activations"), membranes.GetInputPort("activations"))
     monitor = AddJointLoadMonitor(builder, model)
@@ -145,8 +187,11 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         "solver_status": controller.GetOutputPort("solver_status"),
         "predicted_jrf_G": controller.GetOutputPort("predicted_jrf_G"),
     }
-    logs = {name: LogVectorOutput(port, builder) for name, port in ports.items()}
+    # Logged on a forced publish that the simulator's monitor sends once the coupling constraints of the
+    # coming step are in the plant (create_simulator): the reaction forces are the step's own, and the
+    # plant's step, solved for the log, is cached for the update.
+    logs = {name: LogVectorOutput(port, builder, {TriggerType.kForced}) for name, port in ports.items()}
     diagram = builder.Build()
     diagram.set_name(f"shoulder scenario {scenario.name}")
     return ScenarioDiagram(scenario, model, motion, muscles, diagram, membranes, controller, source, monitor,
-                           logs, names)
+                           logs, names, coupling)

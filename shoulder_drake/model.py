@@ -36,6 +36,7 @@ import csv
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -204,6 +205,7 @@ class ShoulderModel:
         glenoid_frame: frame G on the scapula (x outward normal, y superior).
         glenoid_outline: (n, 2) closed polygon in G's (y, z) plane, metres.
         ligaments: constraint ids of the ligament distance constraints, by name.
+        coupling_slots: body index -> constraint ids reserved for the membrane coupling.
         parameters: the model parameters (``sdf/model.toml``).
         reverse_implant: the implant applied, or None for the native joint.
         time_step: the plant's discrete step (s).
@@ -217,6 +219,7 @@ class ShoulderModel:
     glenoid_frame: Frame
     glenoid_outline: np.ndarray
     ligaments: dict[str, Any]
+    coupling_slots: dict[int, tuple]
     parameters: ModelParameters
     reverse_implant: ReverseImplant | None
     time_step: float
@@ -344,6 +347,7 @@ def build_model(
     model_toml: Path | str | None = None,
     mesh_dir: Path | str | None = None,
     reverse_implant: ReverseImplant | None = None,
+    coupling_slots: Mapping[str, int] | None = None,
 ) -> ShoulderModel:
     """Add the shoulder skeleton (plant + scene graph) to ``builder``.
 
@@ -358,6 +362,8 @@ def build_model(
             body frames, metres; an OpenSim Geometry folder converted to .obj works);
             without it, simple shapes are drawn.
         reverse_implant: apply this implant (overrides ``scenario``).
+        coupling_slots: body name -> how many constraints to reserve for the membrane coupling
+            (:func:`shoulder_drake.systems.membrane_coupling.coupling_slot_counts`); none by default.
 
     Returns:
         The :class:`ShoulderModel` with the finalized plant.
@@ -419,6 +425,18 @@ def build_model(
             fb.body(), fb.GetFixedPoseInBodyFrame().translation(),
             length, lig.stiffness, lig.damping,
         )
+    # The membrane coupling's pool of constraints (systems/membrane_coupling.py), anchored on the thorax:
+    # welded to the world (a constraint to the world body itself crashes SAP). Harmless until used:
+    # 1e-12 N/m, and the diagram deactivates them.
+    coupling = {}
+    anchor = plant.GetBodyByName("thorax")
+    for name, count in (coupling_slots or {}).items():
+        if not plant.HasBodyNamed(name):
+            raise ValueError(f"coupling_slots: no body '{name}' in {path}")
+        body = plant.GetBodyByName(name)
+        coupling[int(body.index())] = tuple(
+            plant.AddDistanceConstraint(body, np.zeros(3), anchor, np.array([1.0, 0.0, 0.0]), 1.0, 1e-12, 0.0)
+            for _ in range(int(count)))
     plant.Finalize()
 
     def frame(name: str) -> Frame:
@@ -440,6 +458,7 @@ def build_model(
         glenoid_frame=frame("glenoid"),
         glenoid_outline=outline,
         ligaments=ligament_ids,
+        coupling_slots=coupling,
         parameters=params,
         reverse_implant=implant,
         time_step=time_step,

@@ -54,6 +54,9 @@ class Scenario:
         log_period: sampling period of the logged time series (s).
         controller: the controller settings.
         mesh_dir: optional folder of bone meshes for visualisation.
+        implicit_coupling: the bones feel the membranes' stiffness within their step
+            (:mod:`shoulder_drake.membrane_coupling`); False leaves the membrane forces explicit over the
+            plant's step, which is unstable for meshes refined along the fibres (for comparison only).
     """
 
     name: str = "intact"
@@ -70,6 +73,7 @@ class Scenario:
     log_period: float = 0.01
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     mesh_dir: Path | None = None
+    implicit_coupling: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.resolution, str) and self.resolution not in RESOLUTIONS:
@@ -114,7 +118,7 @@ def study_scenarios(**settings) -> list[Scenario]:
 _TOP_FIELDS = {
     "name", "torn", "reverse", "cor_offset_G_m", "humerus_offset_G_m", "motion", "peak_flexion_deg",
     "raise_duration_s", "hold_before_s", "hold_after_s", "resolution", "time_step_s", "log_period_s",
-    "controller", "mesh_dir",
+    "controller", "mesh_dir", "implicit_coupling",
 }
 _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerSettings)}
 
@@ -189,9 +193,13 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
                 raise ScenarioError(f"{where}: field '{key}' must be a number, got {value!r}")
             numbers[attr] = float(value)
     mesh_dir = Path(table["mesh_dir"]) if "mesh_dir" in table else None
+    coupling = table.get("implicit_coupling", True)
+    if not isinstance(coupling, bool):
+        raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, got {coupling!r}")
     try:
         return Scenario(name=name, torn_muscles=tuple(torn), reverse=reverse, implant=implant, motion=motion,
-                        resolution=resolution, controller=controller, mesh_dir=mesh_dir, **numbers)
+                        resolution=resolution, controller=controller, mesh_dir=mesh_dir, implicit_coupling=coupling,
+                        **numbers)
     except ScenarioError as err:
         raise ScenarioError(f"{where}: {err}") from None
 

@@ -138,10 +138,8 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
     Returns:
         (context, error message or None, simulated time, why it stopped early or None).
     """
-    from pydrake.systems.analysis import Simulator
-
     context = sd.create_initial_context()
-    simulator = Simulator(sd.diagram, context)
+    simulator = sd.create_simulator(context)
     simulator.Initialize()
     end = sd.end_time if end_time is None else end_time
     error = stopped = None
@@ -156,9 +154,9 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
             simulator.AdvanceTo(t)
             if inject and inject.split("@")[0] == sd.scenario.name and t >= float(inject.split("@")[1]):
                 mc = sd.membranes.GetMyMutableContextFromRoot(context)
-                z = mc.get_discrete_state(0).get_value().copy()
-                z[-1] = np.nan  # one membrane node velocity, as a blow-up would start
-                mc.SetDiscreteState(0, z)
+                state = sd.membranes.membrane_state(mc)
+                state.v[-1, -1] = np.nan  # one membrane node velocity, as a blow-up would start
+                sd.membranes.set_membrane_state(mc, state)
             _check(sd, context)
             if progress is not None:
                 progress(t)

@@ -23,7 +23,9 @@ Ports:
     inputs  ``plant_state`` (nq + nv), ``target_positions`` (3L, m), ``target_velocities`` (3L, m/s),
             ``target_accelerations`` (3L, m/s², optional feedforward of the PD law),
             ``muscle_basis`` (:class:`~shoulder_drake.muscle_basis.ActivationBasis`),
-            ``contact_results`` (``ContactResults`` of the last step; optional).
+            ``contact_results`` (``ContactResults`` of the last step; optional),
+            ``membrane_coupling`` (:class:`~shoulder_drake.membrane_coupling.CouplingLines` the plant
+            carries as implicit constraints in the coming step; optional).
     outputs ``activations`` (S), ``failures`` (1, count), ``tracking_error`` (L, m),
             ``solve_time`` (1, s), ``solver_status`` (1: 0 solved, 1 failed and kept the last),
             ``predicted_jrf_G`` (3, N: the predicted GH reaction on the glenoid in the glenoid frame;
@@ -51,6 +53,7 @@ from shoulder_drake.inverse_dynamics import (
     tracking_cost,
     velocity_prediction,
 )
+from shoulder_drake.membrane_coupling import CouplingLines
 from shoulder_drake.muscle_basis import ActivationBasis
 
 #: Default tracking weights per landmark body (DESIGN §5: humerus high, scapula and clavicle lower). With the
@@ -200,6 +203,8 @@ class InverseDynamicsController(LeafSystem):
         settings: :class:`ControllerSettings`.
         stability: :class:`GlenoidStability`, needed when ``settings.stability_constraint`` (and for the
             ``predicted_jrf_G`` output).
+        ligaments: ids of the plant's distance constraints that are ligaments (default: all of them; the
+            membrane coupling's constraints come through the ``membrane_coupling`` input instead).
     """
 
     def __init__(
@@ -209,6 +214,7 @@ class InverseDynamicsController(LeafSystem):
         segment_names: tuple[str, ...] | list[str],
         settings: ControllerSettings | None = None,
         stability: GlenoidStability | None = None,
+        ligaments=None,
     ):
         super().__init__()
         self._plant = plant
@@ -227,9 +233,9 @@ class InverseDynamicsController(LeafSystem):
         nv, S, L = plant.num_velocities(), len(self._segments), len(self._frames)
         self._nv, self._S, self._L = nv, S, L
         self._damping = self._joint_damping()
+        ids = plant.GetConstraintIds() if ligaments is None else list(ligaments)
         self._ligaments = [plant.GetDistanceConstraintParams(self._plant_context, cid)
-                           for cid in plant.GetConstraintIds()
-                           if self._is_distance_constraint(cid)]
+                           for cid in ids if self._is_distance_constraint(cid)]
         self._gravity = plant.gravity_field().gravity_vector()
         self._setup_qp()
         self._memo = None
@@ -251,6 +257,7 @@ class InverseDynamicsController(LeafSystem):
         self._a_port = self.DeclareVectorInputPort("target_accelerations", 3 * L)  # optional (feedforward)
         self._basis_port = self.DeclareAbstractInputPort("muscle_basis", AbstractValue.Make(ActivationBasis.empty(self._segments)))
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        self._coupling_port = self.DeclareAbstractInputPort("membrane_coupling", AbstractValue.Make(CouplingLines.empty()))
         # discrete state: [a (S), failures, solve_time, status, stamp, tracking error (L), jrf (3)]
         initial = np.zeros(S + 4 + L + 3)
         initial[S + 3] = -np.inf  # no solve yet: the first control instant solves
@@ -449,6 +456,21 @@ class InverseDynamicsController(LeafSystem):
             tau += g * (-lig.stiffness() * (length - lig.distance()))
             rows.append(g)
             gains.append(h * h * lig.stiffness() + h * lig.damping())
+        # the membranes' implicit stiffness lines (systems/membrane_coupling.py): a distance constraint
+        # from P to a world-fixed Q = P + ℓ e with d − d0 = h e·v_P = −h g v, so its force k (−(d − d0))
+        # along g, and its gain h² k
+        if self._coupling_port.HasValue(context):
+            lines: CouplingLines = self._coupling_port.Eval(context)
+            if len(lines):
+                G = np.zeros((len(lines), self._nv))
+                for b in np.unique(lines.body):
+                    sel = np.flatnonzero(lines.body == b)
+                    frame = plant.get_body(BodyIndex(int(b))).body_frame()
+                    J = plant.CalcJacobianTranslationalVelocity(pc, kV, frame, lines.p_BP[sel].T, world, world)
+                    G[sel] = -np.einsum("lk,lkn->ln", lines.e_W[sel], J.reshape(len(sel), 3, -1))
+                tau += G.T @ (lines.stiffness * h * (G @ v))
+                rows.extend(G)
+                gains.extend(h * h * lines.stiffness)
         # contacts of the last step, as SAP's compliant contact (frictionless, sdf/shoulder.sdf)
         for g, force in self._contact_terms(context, v):
             tau += g * force
@@ -596,13 +618,20 @@ def AddInverseDynamicsController(
     target_accelerations_port=None,
     settings: ControllerSettings | None = None,
     stability: GlenoidStability | None = None,
+    coupling_port=None,
+    ligaments=None,
     name: str = "controller",
 ) -> InverseDynamicsController:
-    """Add the controller and wire it: plant state, targets, muscle basis, last step's contact results.
+    """Add the controller and wire it: plant state, targets, muscle basis, last step's contact results, and
+    the membranes' ``coupling_port`` (``coupling_lines``) if the plant carries them.
+
+    Args:
+        ligaments: the ids of the distance constraints that are ligaments (default: all of the plant's).
 
     Returns the controller; connect its ``activations`` output to the muscles.
     """
-    controller = builder.AddSystem(InverseDynamicsController(plant, landmark_frames, segment_names, settings, stability))
+    controller = builder.AddSystem(InverseDynamicsController(plant, landmark_frames, segment_names, settings, stability,
+                                                             ligaments=ligaments))
     controller.set_name(name)
     builder.Connect(plant.get_state_output_port(), controller.GetInputPort("plant_state"))
     builder.Connect(target_positions_port, controller.GetInputPort("target_positions"))
@@ -610,6 +639,8 @@ def AddInverseDynamicsController(
     if target_accelerations_port is not None:
         builder.Connect(target_accelerations_port, controller.GetInputPort("target_accelerations"))
     builder.Connect(muscle_basis_port, controller.GetInputPort("muscle_basis"))
+    if coupling_port is not None:
+        builder.Connect(coupling_port, controller.GetInputPort("membrane_coupling"))
     hold = builder.AddSystem(ZeroOrderHold(plant.time_step(), AbstractValue.Make(ContactResults())))
     hold.set_name(f"{name}_contact_hold")
     builder.Connect(plant.get_contact_results_output_port(), hold.get_input_port())

@@ -69,10 +69,11 @@ class _Standalone:
         self.simulator.AdvanceTo(self.context.get_time() + steps * H)
 
     def state(self) -> MembraneState:
-        return self.system.membrane_state(self.context)
+        """The membranes now (what the outputs are computed from)."""
+        return self.system.current_state(self.context)[0]
 
     def set_state(self, x: np.ndarray, v: np.ndarray) -> None:
-        self.context.SetDiscreteState(0, np.concatenate([x.ravel(), v.ravel()]))
+        self.system.set_membrane_state(self.context, MembraneState(x, v))
 
     def forces(self) -> np.ndarray:
         """(B, 6) [torque, force] at each body origin Bo, world, in ``muscles.body_indices`` order."""

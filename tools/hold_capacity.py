@@ -71,9 +71,8 @@ def main(argv=None) -> int:
     sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=args.resolution))
     context = sd.create_initial_context()
     if args.time > 0:
-        from pydrake.systems.analysis import Simulator
 
-        simulator = Simulator(sd.diagram, context)
+        simulator = sd.create_simulator(context)
         simulator.Initialize()
         simulator.AdvanceTo(args.time)
     controller = sd.controller
