@@ -21,9 +21,11 @@ velocity, as they do in smooth motion, so a steady motion feels no drag from it,
 quiet equilibria are untouched. The stiffness includes the fibre damping folded in as the membranes'
 own step does (``K + (beta/h) K_ax``), since that damping too acts on the attached nodes explicitly.
 
-Each K_P (3 x 3, symmetric part, PSD part) is split into its eigen-directions e with stiffness k, one
+The blocks K_P are lumped per half of each attachment and contact patch (:meth:`CouplingModel.lines`),
+and each lumped block (its symmetric PSD part) is split into its eigen-directions e with stiffness k, one
 *line* each (:class:`CouplingLines`); the plant carries a line as a compliant SAP distance constraint
-(:mod:`shoulder_drake.systems.membrane_coupling`).
+(:mod:`shoulder_drake.systems.membrane_coupling`). :class:`CouplingModel` keeps the index maps; the
+functions below build one per call.
 
 >>> import numpy as np
 >>> from shoulder_drake.membrane_mesh import loft_segment
@@ -167,14 +169,16 @@ class CouplingModel:
         :meth:`attachment_stiffness` and from each active wrap contact's penalty k n nᵀ (on the surface's
         bone).
 
-        With ``lump`` (default) the blocks of one attachment (segment, end, bone) and of one segment's
-        contacts with one surface are summed into one block at their stiffness-weighted centroid, and each
-        block becomes its (up to three) positive eigen-directions. That keeps the translational stiffness of
-        every attachment and contact patch exact, and their rotational part only through the patches'
-        positions on the bone; since the correction acts on the velocity change over a step only, what
-        lumping changes is an inertia of order h² K r² (r the patch size). It cuts the lines from ~520 to
-        ~130 at the default mesh, and each line costs the plant's solver time. Without it, every attached
-        node gives up to three lines and every contact one.
+        With ``lump`` (default) each attachment (segment, end, bone) and each segment's contacts with one
+        surface are split in two halves along the patch's longest spread, and the blocks of each half are
+        summed into one block at its stiffness-weighted centroid; each block becomes its (up to three)
+        positive eigen-directions. That keeps the translational stiffness of every patch exact and a
+        rotational stiffness about its centre; since the correction acts on the velocity change over a
+        step only, what lumping changes is an inertia of order h² K r² (r the patch size). It cuts the
+        lines from ~520 to ~190 at the default mesh (each costs the plant's solver time). One block per
+        patch was not enough: at 6 x 17 with frozen activations the bones then rang at 0.6 rad/s per
+        step, 0.1-0.16 with halves or without lumping (measured). Without ``lump``, every attached node
+        gives up to three lines and every contact one.
 
         Args:
             x, v: (N, 3) node positions [m] and velocities [m/s], world; the attached nodes' velocities
@@ -210,6 +214,7 @@ class CouplingModel:
             if not len(b):
                 continue
             if self.lump:
+                first, group = _halves(group, len(first), pts, Kb)
                 pts, vel, Kb = _lump(group, len(first), pts, vel, Kb)
                 b = b[first]
             block, e, k = _eigen_lines(Kb, h, self.min_line_mass)
@@ -233,6 +238,23 @@ def _eigen_lines(K: NDArray, h: float, min_line_mass: float):
     keep = w * h * h > min_line_mass
     block, which = np.nonzero(keep)
     return block, V[block, :, which], w[block, which]
+
+
+def _halves(group: NDArray, G: int, points: NDArray, blocks: NDArray):
+    """Split each group of points in two across its stiffness-weighted centroid, along the group's
+    principal axis (its longest spread), so a lumped patch keeps a rotational stiffness about its centre.
+
+    Returns (first index of each new group, new group of each point)."""
+    w = np.maximum(np.trace(blocks, axis1=1, axis2=2), 0.0) + 1e-300
+    wsum = np.bincount(group, w, minlength=G)
+    c = np.stack([np.bincount(group, w * points[:, k], minlength=G) for k in range(3)], axis=1) / wsum[:, None]
+    d = points - c[group]
+    C = np.bincount(np.repeat(9 * group, 9) + np.tile(np.arange(9), len(group)),
+                    (w[:, None, None] * d[:, :, None] * d[:, None, :]).reshape(-1), minlength=9 * G).reshape(G, 3, 3)
+    axis = np.linalg.eigh(C)[1][:, :, -1]
+    side = np.einsum("nk,nk->n", d, axis[group]) > 0.0
+    _, first, new = np.unique(2 * group + side, return_index=True, return_inverse=True)
+    return first, new.ravel()
 
 
 def _lump(group: NDArray, G: int, points: NDArray, velocities: NDArray, blocks: NDArray):

@@ -14,7 +14,11 @@ step, DESIGN §4):
   would have put them;
 * outputs, from the membranes now: the spatial forces of the attachments and of the wrap contacts on
   each bone, for the plant's ``applied_spatial_force`` port; the activation basis (passive + per unit
-  activation of each segment, per body) for the controller; the implicit stiffness lines
+  activation of each segment, per body) for the controller, in which a segment's wrap reactions follow
+  its tension (``wrap_reactions_follow_tension``; measured at 5 x 9 without it: the deltoids' reaction on
+  the scapula's ``deltsca`` ellipsoid, 1.3 kN, grew with their activation step after step while the
+  controller took it as passive, and the co-contraction escalated, summed activation 1.1 -> 6.4 and
+  |JRF| 502 %BW at 46 deg; with it 1.0 and 77 %BW); the implicit stiffness lines
   (:mod:`shoulder_drake.membrane_coupling`) that the plant carries as constraints so the bones feel the
   membranes' stiffness within their step (:mod:`shoulder_drake.systems.membrane_coupling`); and
   diagnostics per segment.
@@ -65,10 +69,18 @@ class MembraneMuscles(LeafSystem):
             ``body_poses`` and ``body_spatial_velocities`` inputs.
         fixed_bodies: bodies that never move (no coupling lines on them; default with a ``plant``: the
             bodies welded to the world).
+        wrap_reactions_follow_tension: in the basis (and so in the forces), each segment's wrap reactions
+            on the bones split like its tension, T = T_pas + a T_act (summed attached-node force
+            magnitudes, passive and per unit activation), around the activations the membranes were
+            stepped with: a frictionless wrap presses on its surface in proportion to the tension over
+            it, so raising a muscle's activation raises its wrap reaction at once. At those activations
+            the reactions are exactly the membranes' penalty reactions. False: the reactions are passive
+            (fixed at the state), the exact split of the forces at a fixed state.
     """
 
     def __init__(self, muscles: MuscleAssembly, time_step: float, initial_state: MembraneState | None = None,
-                 plant=None, fixed_bodies: tuple[int, ...] | None = None):
+                 plant=None, fixed_bodies: tuple[int, ...] | None = None,
+                 wrap_reactions_follow_tension: bool = True):
         super().__init__()
         self._m = muscles
         self._model = muscles.membranes
@@ -94,6 +106,7 @@ class MembraneMuscles(LeafSystem):
             self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
                                                              AbstractValue.Make([SpatialVelocity()]))
             pose_tickets = {self._poses.ticket(), self._velocities.ticket()}
+        self._wrap_follows_tension = bool(wrap_reactions_follow_tension)
         self._coupling = CouplingModel(self._model, muscles.attached_body, muscles.surface_body,
                                        skip_bodies=tuple(fixed_bodies or ()))
         self._activations = self.DeclareVectorInputPort("activations", S)
@@ -210,11 +223,26 @@ class MembraneMuscles(LeafSystem):
         passive = np.zeros((B, 6))
         np.add.at(passive, self._att_col,
                   point_force_to_spatial(r_att, loads.attached_passive + loads.attached_damping))
-        if len(loads.contact_force):
-            cols = self._surf_col[loads.contact_surface]
-            np.add.at(passive, cols, point_force_to_spatial(loads.contact_point - origin[cols], loads.contact_force))
         active = np.zeros((S, B, 6))
         np.add.at(active, (loads.attached_segment, self._att_col), point_force_to_spatial(r_att, loads.attached_active))
+        if len(loads.contact_force):
+            cols = self._surf_col[loads.contact_surface]
+            F_c = point_force_to_spatial(loads.contact_point - origin[cols], loads.contact_force)
+            if self._wrap_follows_tension:
+                # a segment's wrap reactions split like its tension T = T_pas + a T_act (the activations it
+                # was stepped with): unchanged at those activations, and following the tension otherwise
+                seg = self._model.node_segment[loads.contact_node]
+                t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
+                t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
+                a = self._stored(context)[6 * self._N: 6 * self._N + S]
+                t_now = t_pas + a * t_act
+                ok = t_now > 0
+                share_pas = np.where(ok, t_pas / np.where(ok, t_now, 1.0), 1.0)
+                share_act = np.where(ok, t_act / np.where(ok, t_now, 1.0), 0.0)
+                np.add.at(passive, cols, share_pas[seg][:, None] * F_c)
+                np.add.at(active, (seg, cols), share_act[seg][:, None] * F_c)
+            else:
+                np.add.at(passive, cols, F_c)
         value.set_value(ActivationBasis(self._names, self._bodies, passive, active))
 
     def _calc_lines(self, context, value) -> None:

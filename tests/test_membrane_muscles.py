@@ -43,12 +43,14 @@ def _rest_poses(plant) -> list:
 
 
 class _Standalone:
-    """A MembraneMuscles with its pose/velocity inputs fixed to the rest pose (bones held there)."""
+    """A MembraneMuscles with its pose/velocity inputs fixed to the rest pose (bones held there). Its wrap
+    reactions are passive by default (``follow_tension=False``): the exact split of the forces at a fixed
+    state, which the tests below check against the numerics."""
 
-    def __init__(self, skeleton, muscles, activation):
+    def __init__(self, skeleton, muscles, activation, follow_tension: bool = False):
         self.muscles = muscles
         self.poses = _rest_poses(skeleton.plant)
-        self.system = MembraneMuscles(muscles, H)
+        self.system = MembraneMuscles(muscles, H, wrap_reactions_follow_tension=follow_tension)
         self.context = self.system.CreateDefaultContext()
         self.system.GetInputPort("body_poses").FixValue(self.context, self.poses)
         self.system.GetInputPort("body_spatial_velocities").FixValue(
@@ -261,7 +263,7 @@ def test_tear_removes_exactly_that_segment(skeleton, coarse):
     assert len(torn.p_BA) == len(coarse.p_BA) - n_att and len(alone.p_BA) == n_att
     assert torn.membranes.n_nodes == coarse.membranes.n_nodes - COARSE[0] * COARSE[1]
     # the torn system has one activation, basis row and diagnostics row fewer
-    sys_torn = MembraneMuscles(torn, H)
+    sys_torn = MembraneMuscles(torn, H, wrap_reactions_follow_tension=False)
     assert sys_torn.GetInputPort("activations").size() == 18
     assert sys_torn.GetOutputPort("diagnostics").size() == 18 * len(DIAGNOSTIC_FIELDS)
     # stepped under the same activations, full = torn + supraspinatus alone: the torn segment's
@@ -404,3 +406,31 @@ def test_diagnostics_and_their_consistency_with_the_basis(skeleton, coarse, sett
     np.testing.assert_array_equal(d[:, fields.index("wrap_contacts")], n_contacts)
     np.testing.assert_allclose(d[:, fields.index("max_wrap_depth_m")], deepest, rtol=1e-9, atol=1e-15)
     assert n_contacts.sum() > 0 and deepest.max() < 0.005
+
+
+def test_wrap_reactions_follow_the_tension_they_come_from(skeleton, coarse):
+    """With ``wrap_reactions_follow_tension`` (the default), a segment's wrap reactions split like its
+    tension: at the activations the membranes were stepped with they are the penalty reactions exactly,
+    and otherwise they scale with T_pas + a T_act; the attached-node forces are unchanged."""
+    exact = _Standalone(skeleton, coarse, 0.0)
+    follow = _Standalone(skeleton, coarse, 0.0, follow_tension=True)
+    rng = np.random.default_rng(1)
+    a_run = rng.random(exact.n_segments)
+    for bench in (exact, follow):
+        bench.set_activations(a_run)
+        bench.advance(40)  # the same history: contracted onto the wrap surfaces
+    st = exact.state()
+    np.testing.assert_allclose(follow.state().x, st.x, atol=1e-12)
+    b_exact, b_follow = exact.basis(), follow.basis()
+    # the activations the membranes were stepped with (the last update's): the same total forces
+    a_prev = np.asarray(follow.system.GetInputPort("activations").Eval(follow.context))
+    np.testing.assert_allclose(b_follow.forces(a_prev), b_exact.forces(a_prev), rtol=1e-9, atol=1e-9)
+    # elsewhere the wrap reactions follow the tension: the totals differ, by the wrap reactions only
+    a_new = np.clip(a_prev + 0.3, 0, 1)
+    d_follow = b_follow.forces(a_new) - b_follow.forces(a_prev)
+    d_exact = b_exact.forces(a_new) - b_exact.forces(a_prev)
+    surfaces_on = np.unique(coarse.surface_body)
+    cols = [k for k, b in enumerate(coarse.body_indices) if b in surfaces_on]
+    assert np.abs(d_follow - d_exact)[cols].max() > 1.0  # N: the reactions grew with the tension
+    others = [k for k in range(len(coarse.body_indices)) if k not in cols]
+    np.testing.assert_allclose(d_follow[others], d_exact[others], atol=1e-9)
