@@ -34,16 +34,18 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
-from .study_io import REVERSE_SCENARIOS, REVERSE_SUFFIX, TEAR_SCENARIOS, Study, write_figure_atomic
+from .study_io import REVERSE_SUFFIX, Study, write_figure_atomic
 from .tables import flexion_curve
 
 __all__ = [
     "DPI",
+    "native_scenarios",
     "plot_joint_loads",
     "plot_reverse",
     "plot_rom",
     "plot_scapular_rotation",
     "plot_tears",
+    "reverse_scenarios",
     "scenario_color",
     "unstable_ranges",
 ]
@@ -172,14 +174,26 @@ def plot_joint_loads(
     return write_figure_atomic(fig, path)
 
 
+def native_scenarios(study: Study) -> list[str]:
+    """The study's scenarios with the native joint, in report order (the study's tears first, then custom)."""
+    return [n for n in study.names if not study[n].reverse]
+
+
+def reverse_scenarios(study: Study) -> list[str]:
+    """The study's scenarios with the reverse implant, in report order."""
+    return [n for n in study.names if study[n].reverse]
+
+
 def plot_tears(study: Study, path: str | os.PathLike) -> Path:
-    """Joint loads of the rotator-cuff tears (intact, ssp, ssp-ssc, ssp-isp-tmi) against flexion."""
-    return plot_joint_loads(study, TEAR_SCENARIOS, path, title="GH joint load, rotator cuff tears")
+    """Joint loads of the native-joint scenarios (intact, ssp, ssp-ssc, ssp-isp-tmi and any custom tear)
+    against flexion."""
+    return plot_joint_loads(study, native_scenarios(study), path, title="GH joint load, rotator cuff tears")
 
 
 def plot_reverse(study: Study, path: str | os.PathLike) -> Path:
-    """Joint loads of the reverse-arthroplasty scenarios (the four ``+rev``) against flexion."""
-    return plot_joint_loads(study, REVERSE_SCENARIOS, path, title="GH joint load, reverse shoulder arthroplasty")
+    """Joint loads of the reverse-arthroplasty scenarios (the four ``+rev`` and any custom one) against
+    flexion."""
+    return plot_joint_loads(study, reverse_scenarios(study), path, title="GH joint load, reverse shoulder arthroplasty")
 
 
 def plot_scapular_rotation(

@@ -1,8 +1,10 @@
 """Every table and figure of a study folder in one call.
 
 Writes (atomically) into the study folder: ``rom.csv``, ``jrf_difference.csv`` (needs ``intact``) and
-``figures/joint_loads_tears.png``, ``figures/joint_loads_reverse.png`` (each only if one of its scenarios
-is present), ``figures/scapular_upward_rotation.png``, ``figures/rom.png``.
+``figures/joint_loads_tears.png`` (the native-joint scenarios), ``figures/joint_loads_reverse.png`` (the
+reverse-implant ones; each only if there is one), ``figures/scapular_upward_rotation.png``,
+``figures/rom.png``. A table or figure that this study does not make is removed, so none from an earlier
+report into the same folder stays.
 
 >>> import tempfile, pathlib
 >>> from shoulder_drake.analysis.report import make_report
@@ -20,14 +22,17 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .figures import plot_reverse, plot_rom, plot_scapular_rotation, plot_tears
+from .figures import native_scenarios, plot_reverse, plot_rom, plot_scapular_rotation, plot_tears, reverse_scenarios
 from .rom import DEFAULT_TOLERANCE_DEG
-from .study_io import REVERSE_SCENARIOS, TEAR_SCENARIOS, load_study
-from .tables import rom_table, write_tables
+from .study_io import load_study
+from .tables import JRF_DIFFERENCE_FILE, rom_table, write_tables
 
-__all__ = ["FIGURES_DIR", "make_report"]
+__all__ = ["FIGURES_DIR", "FIGURE_FILES", "make_report"]
 
 FIGURES_DIR = "figures"
+#: The report's figures (key in :func:`make_report`'s result -> file in ``figures/``).
+FIGURE_FILES = {"joint_loads_tears": "joint_loads_tears.png", "joint_loads_reverse": "joint_loads_reverse.png",
+                "scapular_upward_rotation": "scapular_upward_rotation.png", "rom_figure": "rom.png"}
 
 
 def make_report(
@@ -52,10 +57,16 @@ def make_report(
     out = Path(out_dir) if out_dir is not None else study.directory
     figures = out / FIGURES_DIR
     written = write_tables(study, out, tolerance_deg=tolerance_deg)
-    if study.present(TEAR_SCENARIOS):
-        written["joint_loads_tears"] = plot_tears(study, figures / "joint_loads_tears.png")
-    if study.present(REVERSE_SCENARIOS):
-        written["joint_loads_reverse"] = plot_reverse(study, figures / "joint_loads_reverse.png")
-    written["scapular_upward_rotation"] = plot_scapular_rotation(study, figures / "scapular_upward_rotation.png")
-    written["rom_figure"] = plot_rom(rom_table(study, tolerance_deg=tolerance_deg), figures / "rom.png")
+    if native_scenarios(study):
+        written["joint_loads_tears"] = plot_tears(study, figures / FIGURE_FILES["joint_loads_tears"])
+    if reverse_scenarios(study):
+        written["joint_loads_reverse"] = plot_reverse(study, figures / FIGURE_FILES["joint_loads_reverse"])
+    written["scapular_upward_rotation"] = plot_scapular_rotation(
+        study, figures / FIGURE_FILES["scapular_upward_rotation"])
+    written["rom_figure"] = plot_rom(rom_table(study, tolerance_deg=tolerance_deg), figures / FIGURE_FILES["rom_figure"])
+    for key, name in FIGURE_FILES.items():  # a figure of an earlier report into this folder must not stay
+        if key not in written:
+            (figures / name).unlink(missing_ok=True)
+    if "jrf_difference" not in written:
+        (out / JRF_DIFFERENCE_FILE).unlink(missing_ok=True)
     return written

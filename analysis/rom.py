@@ -50,6 +50,7 @@ __all__ = [
     "DEFAULT_MAX_LANDMARK_ERROR_MM",
     "DEFAULT_TOLERANCE_DEG",
     "LANDMARK_ERROR_COLUMNS",
+    "MIN_TARGET_PEAK_DEG",
     "raising_phase_end",
     "range_of_motion",
     "reaching_mask",
@@ -63,6 +64,10 @@ DEFAULT_TOLERANCE_DEG = 5.0
 #: Largest humerus landmark (EM, EL) tracking error at which the model still reaches, mm: the 5° arc at the
 #: model's GH-epicondyle distance (284 mm, sdf/shoulder.sdf), 2 · 284 · sin(2.5°) = 24.8 mm.
 DEFAULT_MAX_LANDMARK_ERROR_MM = 25.0
+#: The ROM measures the model's limit only when the target flexion goes at least this high, degrees (the study
+#: tracks a flexion to 150°, issue 6; active flexion reaches 160-180° in vivo): below it the ROM is bounded by
+#: the target (the study's runner says so in its progress line and in ``summary.json``).
+MIN_TARGET_PEAK_DEG = 150.0
 #: The landmark-error columns used (extra columns of the timeseries).
 LANDMARK_ERROR_COLUMNS = ("tracking_error_EM_mm", "tracking_error_EL_mm")
 

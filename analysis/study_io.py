@@ -451,7 +451,9 @@ def load_study(study_dir: str | os.PathLike, *, scenarios: Sequence[str] | None 
 
     Args:
         study_dir: the study folder.
-        scenarios: load only these (each must be present); default: all folders holding a timeseries.
+        scenarios: load only these (each must be present); default: the scenarios of ``summary.json``
+            that have a timeseries (the last study run into the folder; folders of earlier runs are
+            ignored), or without a summary all folders holding a timeseries.
 
     Returns:
         :class:`Study` with the logs in report order (the 8 study scenarios first, then others by name).
@@ -475,6 +477,8 @@ def load_study(study_dir: str | os.PathLike, *, scenarios: Sequence[str] | None 
                 f"{directory}: no {TIMESERIES_FILE} for scenario(s) {absent} (present: {sorted(found)})"
             )
         names = list(scenarios)
+    elif entries:
+        names = _order(found & set(entries))
     else:
         names = _order(found)
     if not names:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -77,13 +78,27 @@ def study(args: argparse.Namespace) -> int:
         names = args.scenarios.split(",") if args.scenarios else None
         scenarios = [Scenario.from_name(n, **settings) for n in names] if names else study_scenarios(**settings)
     print(f"shoulder-drake study: {len(scenarios)} scenario(s) -> {args.out} ({args.workers} worker(s))", flush=True)
-    summary = run_study(scenarios, args.out, workers=args.workers)
+    summary = run_study(scenarios, args.out, workers=args.workers, validate=not args.no_validate)
     failed = [n for n, s in summary["scenarios"].items() if s["status"] != "ok"]
-    if not args.no_validate and "intact" in summary["scenarios"] and summary["scenarios"]["intact"]["status"] == "ok":
-        _validate_into(args.out)
+    _print_tables(summary.get("report", {}))
+    if "validation_md" in summary.get("report", {}):
+        print(Path(summary["report"]["validation_md"]).read_text(), end="")
+    for key in ("report_error", "validation_error"):
+        if key in summary:
+            print(f"{key.replace('_', ' ')}: {summary[key]}", flush=True)
     print(f"done in {summary['wall_time_s']:.1f} s; {len(scenarios) - len(failed)} ok"
           + (f", failed: {', '.join(failed)}" if failed else ""), flush=True)
     return 1 if failed else 0
+
+
+def _print_tables(report: dict) -> None:
+    """The ROM and JRF-difference tables of a study's report, as plain text."""
+    import pandas as pd
+
+    for key, title in (("rom", "Range of motion (deg)"), ("jrf_difference", "Mean |JRF| difference from intact (%)")):
+        if key in report:
+            table = pd.read_csv(report[key])
+            print(f"\n{title} ({report[key]}):\n{table.to_string(index=False, float_format=lambda v: f'{v:.1f}')}\n")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,11 +114,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         scenario = Scenario.from_name(args.name, **settings)
     if args.motion:
-        from pathlib import Path
-
         if not Path(args.motion).is_file():
             raise ScenarioError(f"--motion: no file {args.motion}")
-        scenario = scenario.replace(motion=Path(args.motion))
+        scenario = scenario.replace(motion=Path(args.motion), motion_gaps=args.motion_gaps)
     summary = run_study([scenario], args.out, workers=1)
     return 0 if summary["scenarios"][scenario.name]["status"] == "ok" else 1
 
@@ -118,15 +131,13 @@ def _validate_into(study_dir) -> int:
 
 
 def validate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from .scenario import Scenario
     from .study import run_study
 
     study_dir = Path(args.study) if args.study else Path(args.out)
     if not (study_dir / "intact" / "timeseries.csv").is_file():
         print(f"no intact run in {study_dir}: running the intact scenario first", flush=True)
-        run_study([Scenario.from_name("intact", **_scenario_settings(args))], study_dir, workers=1)
+        run_study([Scenario.from_name("intact", **_scenario_settings(args))], study_dir, workers=1, validate=False)
     return _validate_into(study_dir)
 
 
@@ -157,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("name", help="scenario name (a study name, or one in --scenario-file)")
     rn.add_argument("--out", required=True, help="output folder")
     rn.add_argument("--motion", default=None, help="motion-capture .trc file to track instead of the synthetic flexion")
+    rn.add_argument("--motion-gaps", dest="motion_gaps", choices=("raise", "interpolate", "keep"), default="raise",
+                    help="missing marker values in --motion: an error (default), interpolate interior gaps, keep")
     rn.add_argument("--scenario-file", default=None, help="TOML file of scenarios")
     scenario_options(rn)
     rn.set_defaults(func=run)

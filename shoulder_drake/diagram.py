@@ -131,7 +131,7 @@ class ScenarioDiagram:
 def prepare_motion(model: ShoulderModel, scenario: Scenario) -> TargetMotion:
     """The scenario's feasible targets for ``model``."""
     if scenario.motion is not None:
-        return marker_target_motion(model, scenario.motion)
+        return marker_target_motion(model, scenario.motion, gaps=scenario.motion_gaps)
     spec = FlexionSpec(peak_elevation=np.radians(scenario.peak_flexion_deg), duration=scenario.raise_duration)
     return synthetic_target_motion(model, spec, hold_before=scenario.hold_before, hold_after=scenario.hold_after)
 
@@ -180,6 +180,7 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         "p_GoH_G": monitor.GetOutputPort("p_GoH_G"),
         "flexion": monitor.GetOutputPort("flexion"),
         "upward_rotation": monitor.GetOutputPort("scapula_upward_rotation"),
+        "plane_of_elevation": monitor.GetOutputPort("plane_of_elevation"),
         "target_flexion": source.GetOutputPort("target_flexion"),
         "activations": controller.GetOutputPort("activations"),
         "tracking_error": controller.GetOutputPort("tracking_error"),

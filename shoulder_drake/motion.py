@@ -144,6 +144,7 @@ def marker_target_motion(
     sample_rate: float | None = 50.0,
     refine_registration: bool = True,
     thorax_alignment: str = "subject",
+    gaps: str = "raise",
 ) -> TargetMotion:
     """Targets from a motion-capture file (OpenSim ``.trc``), feasible for ``model``.
 
@@ -156,12 +157,20 @@ def marker_target_motion(
         refine_registration: refine the morph by one rigid translation for the whole trial
             (:func:`shoulder_drake.feasible.register_feasible_paths`).
         thorax_alignment: the morph's step 2 ("subject" or "lab", :func:`shoulder_drake.morphing.morph_model`).
+        gaps: missing marker values, as :func:`shoulder_drake.trc.read_trc` ("raise", "interpolate", "keep").
+
+    Raises:
+        ValueError: naming the file, for a malformed file or markers the morph cannot use.
     """
-    trajectory = read_trc(path).to_isb(mapping)
+    trajectory = read_trc(path, gaps=gaps).to_isb(mapping)
     notes = list(trajectory.notes)
     context = model.plant.CreateDefaultContext()
-    morph, targets = morph_trajectory(model.landmark_positions(context), trajectory.as_dict(),
-                                      thorax_alignment=thorax_alignment)
+    try:
+        morph, targets = morph_trajectory(model.landmark_positions(context), trajectory.as_dict(),
+                                          thorax_alignment=thorax_alignment)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err} (markers mapped to ISB landmarks: {sorted(trajectory.as_dict()) or 'none'}; "
+                         f"give a mapping for other marker names)") from None
     notes += [f"morph: {line}" for line in morph.skipped] + [f"morph: {line}" for line in morph.notes]
     times = trajectory.time
     if sample_rate is not None and trajectory.rate and trajectory.rate > sample_rate:

@@ -15,6 +15,7 @@ entirely. Custom scenarios come from a TOML file (:func:`load_scenarios`).
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,11 +25,15 @@ from .model import DEFAULT_TIME_STEP, ReverseImplant
 from .paths import read_toml
 from .systems.inverse_dynamics_controller import ControllerSettings
 
-#: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). Along the fibres the
-#: mesh is limited by the explicit membrane-bone coupling at the 1 ms step: the attachment elements' stiffness
-#: grows as 1/length, and with 7 or more nodes along the light scapula and clavicle went unstable (measured:
-#: 7 and 9 nodes along diverged within 30 ms at 1 ms; 9 nodes along ran at 0.5 ms; 6 along runs at 1 ms).
+#: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). "default" 6 x 6: the
+#: intact ROM is within 1.5 deg of the 5 x 9 and 9 x 17 meshes (README, mesh convergence) at a quarter of
+#: the 9 x 17 wall time; "test" 3 x 5: the coarsest mesh that keeps every segment's wraps (for tests).
+#: (Before the implicit membrane-bone coupling, 7 or more nodes along diverged at the 1 ms step.)
 RESOLUTIONS = {"default": (6, 6), "test": (3, 5)}
+
+
+#: A scenario name is the name of its output folder.
+_NAME = re.compile(r"[A-Za-z0-9_+\-][A-Za-z0-9_+.\-]*")
 
 
 class ScenarioError(ValueError):
@@ -45,6 +50,8 @@ class Scenario:
         reverse: reverse shoulder arthroplasty.
         implant: the implant's offsets (None: the study's, Boileau et al. 2005).
         motion: None for the built-in synthetic flexion, or a motion-capture ``.trc`` file.
+        motion_gaps: missing marker values in ``motion``: "raise" (an error naming the first),
+            "interpolate" (interior gaps linearly in time) or "keep" (:func:`shoulder_drake.trc.read_trc`).
         peak_flexion_deg: peak humerothoracic flexion of the synthetic motion (deg).
         raise_duration: duration of the synthetic raise (s).
         hold_before: time at rest before the raise (s): the controller settles the muscles.
@@ -64,6 +71,7 @@ class Scenario:
     reverse: bool = False
     implant: ReverseImplant | None = None
     motion: Path | None = None
+    motion_gaps: str = "raise"
     peak_flexion_deg: float = 150.0
     raise_duration: float = 2.5
     hold_before: float = 0.2
@@ -76,6 +84,12 @@ class Scenario:
     implicit_coupling: bool = True
 
     def __post_init__(self) -> None:
+        if not _NAME.fullmatch(self.name):
+            raise ScenarioError(f"scenario {self.name!r}: field 'name' must be a folder name: letters, digits "
+                                f"and '+-_.', not starting with '.'")
+        if self.motion_gaps not in ("raise", "interpolate", "keep"):
+            raise ScenarioError(f"scenario '{self.name}': field 'motion_gaps' must be 'raise', 'interpolate' or "
+                                f"'keep', got {self.motion_gaps!r}")
         if isinstance(self.resolution, str) and self.resolution not in RESOLUTIONS:
             raise ScenarioError(f"scenario '{self.name}': field 'resolution': unknown name {self.resolution!r} "
                                 f"(known: {', '.join(RESOLUTIONS)})")
@@ -116,11 +130,12 @@ def study_scenarios(**settings) -> list[Scenario]:
 
 
 _TOP_FIELDS = {
-    "name", "torn", "reverse", "cor_offset_G_m", "humerus_offset_G_m", "motion", "peak_flexion_deg",
+    "name", "torn", "reverse", "cor_offset_G_m", "humerus_offset_G_m", "motion", "motion_gaps", "peak_flexion_deg",
     "raise_duration_s", "hold_before_s", "hold_after_s", "resolution", "time_step_s", "log_period_s",
     "controller", "mesh_dir", "implicit_coupling",
 }
 _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerSettings)}
+_CONTROLLER_DEFAULTS = dataclasses.asdict(ControllerSettings())
 
 
 def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles: tuple[str, ...]) -> Scenario:
@@ -140,12 +155,14 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
         bad = [m for m in torn if m not in muscles]
         if bad:
             raise ScenarioError(f"{where}: field 'torn': unknown muscle(s) {bad} (known: {', '.join(muscles)})")
-        reverse = bool(table.get("reverse", False))
+        reverse = False
     elif name.removesuffix(REVERSE_SUFFIX) in STUDY_SCENARIOS or name in STUDY_SCENARIOS:
         torn, reverse = parse_scenario_name(name)
-        reverse = bool(table.get("reverse", reverse))
     else:
-        torn, reverse = [], bool(table.get("reverse", False))
+        torn, reverse = [], False
+    reverse = table.get("reverse", reverse)
+    if not isinstance(reverse, bool):
+        raise ScenarioError(f"{where}: field 'reverse' must be true or false, got {reverse!r}")
     implant = None
     if "cor_offset_G_m" in table or "humerus_offset_G_m" in table:
         default = ReverseImplant.default()
@@ -161,10 +178,15 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
             raise ScenarioError(f"{where}: fields 'cor_offset_G_m', 'humerus_offset_G_m' must have 3 numbers")
     motion = None
     if "motion" in table:
+        if not isinstance(table["motion"], str):
+            raise ScenarioError(f"{where}: field 'motion' must be a .trc file path, got {table['motion']!r}")
         motion = Path(table["motion"])
         motion = motion if motion.is_absolute() else (base / motion)
         if not motion.is_file():
             raise ScenarioError(f"{where}: field 'motion': no file {motion}")
+    gaps = table.get("motion_gaps", "raise")
+    if not isinstance(gaps, str):
+        raise ScenarioError(f"{where}: field 'motion_gaps' must be a string, got {gaps!r}")
     controller = ControllerSettings()
     if "controller" in table:
         ctab = table["controller"]
@@ -174,15 +196,19 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
         if bad:
             raise ScenarioError(f"{where}: controller field(s) {', '.join(sorted(bad))} unknown "
                                 f"(known: {', '.join(sorted(_CONTROLLER_FIELDS))})")
+        for key, value in ctab.items():
+            _check_controller_field(key, value, where)
         try:
             controller = ControllerSettings(**ctab)
         except (TypeError, ValueError) as err:
             raise ScenarioError(f"{where}: field 'controller': {err}") from None
     resolution = table.get("resolution", "default")
-    if isinstance(resolution, list):
-        if len(resolution) != 2 or not all(isinstance(n, int) and n >= 2 for n in resolution):
-            raise ScenarioError(f"{where}: field 'resolution' must be a name or [n_across, n_along] (integers >= 2)")
+    if isinstance(resolution, list) and len(resolution) == 2 and all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in resolution):
         resolution = tuple(resolution)
+    elif not isinstance(resolution, str):
+        raise ScenarioError(f"{where}: field 'resolution' must be a name ({', '.join(map(repr, RESOLUTIONS))}) or "
+                            f"[n_across, n_along] (integers >= 2), got {resolution!r}")
     numbers = {}
     for key, attr in (("peak_flexion_deg", "peak_flexion_deg"), ("raise_duration_s", "raise_duration"),
                       ("hold_before_s", "hold_before"), ("hold_after_s", "hold_after"),
@@ -192,16 +218,44 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise ScenarioError(f"{where}: field '{key}' must be a number, got {value!r}")
             numbers[attr] = float(value)
-    mesh_dir = Path(table["mesh_dir"]) if "mesh_dir" in table else None
+    mesh_dir = None
+    if "mesh_dir" in table:
+        if not isinstance(table["mesh_dir"], str):
+            raise ScenarioError(f"{where}: field 'mesh_dir' must be a folder path, got {table['mesh_dir']!r}")
+        mesh_dir = Path(table["mesh_dir"])
+        mesh_dir = mesh_dir if mesh_dir.is_absolute() else base / mesh_dir
+        if not mesh_dir.is_dir():
+            raise ScenarioError(f"{where}: field 'mesh_dir': no folder {mesh_dir}")
     coupling = table.get("implicit_coupling", True)
     if not isinstance(coupling, bool):
         raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, got {coupling!r}")
     try:
         return Scenario(name=name, torn_muscles=tuple(torn), reverse=reverse, implant=implant, motion=motion,
-                        resolution=resolution, controller=controller, mesh_dir=mesh_dir, implicit_coupling=coupling,
+                        motion_gaps=gaps, resolution=resolution, controller=controller, mesh_dir=mesh_dir, implicit_coupling=coupling,
                         **numbers)
     except ScenarioError as err:
-        raise ScenarioError(f"{where}: {err}") from None
+        raise ScenarioError(f"{where}: {str(err).removeprefix(f'scenario {name!r}: ')}") from None
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_controller_field(key: str, value, where: str) -> None:
+    """The TOML type of a controller setting: as its default in ControllerSettings (a number, a string, true
+    or false, or a table of numbers by name)."""
+    default = _CONTROLLER_DEFAULTS[key]
+    if isinstance(default, dict):
+        ok = isinstance(value, dict) and all(isinstance(k, str) and _is_number(v) for k, v in value.items())
+        kind = "a table of numbers by name"
+    elif isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif isinstance(default, str):
+        ok, kind = isinstance(value, str), "a string"
+    else:  # a number, or None for "the default" (TOML has no null: leave the field out)
+        ok, kind = _is_number(value), "a number"
+    if not ok:
+        raise ScenarioError(f"{where}: field 'controller.{key}' must be {kind}, got {value!r}")
 
 
 def load_scenarios(path: str | Path) -> list[Scenario]:

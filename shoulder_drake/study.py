@@ -28,10 +28,14 @@ import numpy as np
 import pandas as pd
 
 from .analysis.joint_load import joint_load_columns
+from .analysis.rom import MIN_TARGET_PEAK_DEG
 from .analysis.study_io import STATUS_FAILED, STATUS_OK, write_json_atomic, write_timeseries
 from .scenario import Scenario
 
-#: Divergence limits (m): the scapula's contact spheres sinking into the thorax, membrane nodes into a wrap.
+#: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
+#: 10 kN at the contact's 5e5 N/m (sdf/shoulder.sdf), 15x body weight, far beyond any load of an arm raise, so
+#: only a diverging simulation gets there; a membrane node 30 mm inside a wrap surface is deeper than the
+#: radius of any wrap cylinder (8-20 mm, sdf/muscles.toml): it has gone through a surface, not pressed on it.
 MAX_SCAPULOTHORACIC_PENETRATION = 0.02
 MAX_WRAP_DEPTH = 0.03
 #: How often the divergence checks run (s of simulated time).
@@ -61,8 +65,12 @@ class ScenarioResult:
     info: dict = field(default_factory=dict)
 
 
-def _timeseries(sd, context, upto: float | None = None) -> pd.DataFrame:
-    """The logged samples, averaged into bins of the scenario's log period."""
+def _timeseries(sd, context, upto: float | None = None, finite_prefix: bool = False) -> pd.DataFrame:
+    """The logged samples, averaged into bins of the scenario's log period.
+
+    With ``finite_prefix`` (a failed run) only the rows before the first one holding a non-finite logged
+    value are kept: a blow-up can reach the logs between two divergence checks, and its rows are no
+    posture (nor can the joint-load columns be computed from them)."""
     logs = {name: log.FindLog(context) for name, log in sd.logs.items()}
     t = logs["jrf_G"].sample_times()
     data = {name: log.data() for name, log in logs.items()}
@@ -76,25 +84,33 @@ def _timeseries(sd, context, upto: float | None = None) -> pd.DataFrame:
     edges = np.flatnonzero(np.diff(bins)) + 1
     starts = np.concatenate([[0], edges]) if n else np.zeros(0, int)
 
-    def mean(name):
+    def binned_mean(name):
         x = data[name][:, :n]
         return np.add.reduceat(x, starts, axis=1) / np.diff(np.concatenate([starts, [n]]))[None, :] if n else x
 
     times = (bins[starts] + 1) * period if n else np.zeros(0)
-    jrf = mean("jrf_G").T
-    cols = joint_load_columns(jrf, mean("p_GoH_G").T, sd.model.glenoid_outline, body_weight_N=sd.model.body_weight)
-    table = {"time": np.minimum(times, t[-1] if n else 0.0), "flexion_deg": np.degrees(mean("flexion")[0]),
-             "target_flexion_deg": np.degrees(mean("target_flexion")[0])}
+    means = {name: binned_mean(name) for name in data}
+    if finite_prefix and n:
+        finite = np.logical_and.reduce([np.isfinite(m).all(axis=0) for m in means.values()])
+        rows = int(np.argmin(finite)) if not finite.all() else len(finite)
+        means = {name: m[:, :rows] for name, m in means.items()}
+        times = times[:rows]
+
+    jrf = means["jrf_G"].T
+    cols = joint_load_columns(jrf, means["p_GoH_G"].T, sd.model.glenoid_outline, body_weight_N=sd.model.body_weight)
+    table = {"time": np.minimum(times, t[-1] if n else 0.0), "flexion_deg": np.degrees(means["flexion"][0]),
+             "target_flexion_deg": np.degrees(means["target_flexion"][0])}
     table.update({k: np.atleast_1d(v) for k, v in cols.items()})
-    table["scapula_upward_rotation_deg"] = np.degrees(mean("upward_rotation")[0])
-    act = mean("activations")
+    table["scapula_upward_rotation_deg"] = np.degrees(means["upward_rotation"][0])
+    table["plane_of_elevation_deg"] = np.degrees(means["plane_of_elevation"][0])
+    act = means["activations"]
     for k, name in enumerate(sd.muscles.segment_names):
         table[f"activation_{name}"] = act[k]
-    err = mean("tracking_error")
+    err = means["tracking_error"]
     for k, name in enumerate(sd.landmark_names):
         table[f"tracking_error_{name}_mm"] = err[k] * 1e3
-    table["qp_solve_time_ms"] = mean("solve_time")[0] * 1e3
-    table["qp_failed_fraction"] = mean("solver_status")[0]
+    table["qp_solve_time_ms"] = means["solve_time"][0] * 1e3
+    table["qp_failed_fraction"] = means["solver_status"][0]
     return pd.DataFrame(table)
 
 
@@ -150,13 +166,16 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
     try:
         t = 0.0
         while t < end - 1e-12:
-            t = min(end, t + CHECK_PERIOD)
-            simulator.AdvanceTo(t)
-            if inject and inject.split("@")[0] == sd.scenario.name and t >= float(inject.split("@")[1]):
+            if inject and inject.split("@")[0] == sd.scenario.name and t + CHECK_PERIOD > float(inject.split("@")[1]):
+                # one membrane node velocity, as a blow-up would start; it spreads until the next check
                 mc = sd.membranes.GetMyMutableContextFromRoot(context)
                 state = sd.membranes.membrane_state(mc)
-                state.v[-1, -1] = np.nan  # one membrane node velocity, as a blow-up would start
+                free = np.setdiff1d(np.arange(len(state.v)), sd.muscles.membranes.attached)
+                state.v[free[-1], 0] = np.nan
                 sd.membranes.set_membrane_state(mc, state)
+                inject = None
+            t = min(end, t + CHECK_PERIOD)
+            simulator.AdvanceTo(t)
             _check(sd, context)
             if progress is not None:
                 progress(t)
@@ -186,16 +205,15 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
     start = time.perf_counter()
     folder = Path(out_dir) / scenario.name
     folder.mkdir(parents=True, exist_ok=True)
+    (folder / "timeseries.csv").unlink(missing_ok=True)  # an earlier run's log must not pass for this one's
     try:
         sd = build_scenario_diagram(scenario)
     except Exception as err:  # bad input: no log, a clear error
         return ScenarioResult(scenario.name, STATUS_FAILED, time.perf_counter() - start, 0.0,
                               f"{type(err).__name__}: {err}")
     context, error, simulated, stopped = simulate_scenario(sd, progress=progress)
-    table = _timeseries(sd, context)
     failed = error is not None
-    if failed:  # rows from before the failure only, and no NaN of the blow-up itself
-        table = table[np.isfinite(table.drop(columns=["stable"]).to_numpy(dtype=float)).all(axis=1)]
+    table = _timeseries(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
     path = write_timeseries(table, folder / "timeseries.csv", allow_nan=failed)
     info = {
         "motion": sd.motion.source,
@@ -206,7 +224,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
         "resolution": list(scenario.mesh_resolution),
         "qp_failures": int(sd.controller.GetOutputPort("failures").Eval(sd.controller.GetMyContextFromRoot(context))[0]),
         "stopped": stopped,
+        "target_peak_deg": float(np.degrees(np.max(sd.motion.flexion))),  # of the motion, not of the log
     }
+    info["rom_bounded_by_target"] = round(info["target_peak_deg"]) < MIN_TARGET_PEAK_DEG
     wall = time.perf_counter() - start
     info["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
     info["peak_rss_mib"] = _peak_rss_mib()
@@ -253,11 +273,21 @@ def _settings(s: Scenario) -> dict:
 
 
 def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 2, report: bool = True,
-              stream=sys.stdout) -> dict:
+              validate: bool = True, stream=sys.stdout) -> dict:
     """Run scenarios (in ``workers`` processes), write ``summary.json`` and the tables and figures.
 
+    Args:
+        scenarios: the scenarios (unique names).
+        out_dir: the study folder; ``<scenario>/timeseries.csv`` each, the tables, ``figures/``.
+        workers: worker processes.
+        report: write the tables and figures (:func:`shoulder_drake.analysis.report.make_report`).
+        validate: with ``report``, also ``validation.md`` / ``validation.csv`` when ``intact`` ran
+            (:func:`shoulder_drake.analysis.validation.validate_study`); otherwise an earlier
+            validation in the folder is removed.
+
     Returns:
-        The summary (also written to ``out_dir/summary.json``).
+        The summary (also written to ``out_dir/summary.json``); ``summary["validation"]`` the validation's
+        outcome (``passed``, the counts) when it was made.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -271,25 +301,39 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         tail = f"ok, {r.simulated_s:.2f} s simulated" if r.status == STATUS_OK else f"FAILED: {r.error.splitlines()[0]}"
         if r.info.get("stopped"):
             tail += f" (stopped: {r.info['stopped']})"
+        if r.info.get("rom_bounded_by_target"):
+            tail += (f" (target peaks at {r.info['target_peak_deg']:.0f}° < {MIN_TARGET_PEAK_DEG:.0f}°: its ROM "
+                     f"is bounded by the target)")
         stream.write(f"[{len(results)}/{len(scenarios)}] {r.name:18s} {r.wall_time_s:7.1f} s wall "
                      f"(elapsed {time.perf_counter() - start:6.1f} s)  {tail}\n")
         stream.flush()
 
-    # Every scenario runs in a fresh ("spawn") worker process with single-threaded BLAS, also for one
-    # worker: the numbers then do not depend on the number of workers (serial = parallel, bit for bit)
-    # and the workers do not compete for the cores.
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-        futures = {pool.submit(_worker, s, str(out)): s.name for s in scenarios}
-        for f in as_completed(futures):
-            try:
-                r = f.result()
-            except Exception as err:  # the worker process itself died (out of memory, ...)
-                r = ScenarioResult(futures[f], STATUS_FAILED, 0.0, 0.0, f"worker died: {type(err).__name__}: {err}")
-            results[r.name] = r
-            line(r)
+    # Every scenario runs in a fresh ("spawn", one task per child) worker process with single-threaded
+    # BLAS, also for one worker: the numbers then do not depend on the number of workers or on which
+    # scenario a worker ran before (serial = parallel, bit for bit), the workers do not compete for the
+    # cores, and each scenario's peak memory is its own. The children inherit the BLAS settings from the
+    # environment, which is restored afterwards.
+    blas = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {var: os.environ.get(var) for var in blas}
+    os.environ.update({var: "1" for var in blas})
+    try:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, max_tasks_per_child=1) as pool:
+            futures = {pool.submit(_worker, s, str(out)): s.name for s in scenarios}
+            for f in as_completed(futures):
+                try:
+                    r = f.result()
+                except Exception as err:  # the worker process itself died (out of memory, ...)
+                    r = ScenarioResult(futures[f], STATUS_FAILED, 0.0, 0.0,
+                                       f"worker died: {type(err).__name__}: {err}")
+                results[r.name] = r
+                line(r)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
     summary = {
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": _versions(),
@@ -317,5 +361,22 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
             summary["report"] = {k: str(v) for k, v in make_report(out).items()}
         except Exception as err:  # a report that cannot be made (e.g. intact failed) must not lose the runs
             summary["report_error"] = f"{type(err).__name__}: {err}"
+        _validation_into(summary, out, validate and "intact" in results)
         write_json_atomic(summary, out / "summary.json")
     return summary
+
+
+def _validation_into(summary: dict, out: Path, validate: bool) -> None:
+    """Write the validation of the intact run into the study folder (or remove an earlier one)."""
+    from .analysis.validation import VALIDATION_CSV, VALIDATION_MD, validate_study, write_validation
+
+    for name in (VALIDATION_MD, VALIDATION_CSV):  # an earlier run's validation must not pass for this one's
+        (out / name).unlink(missing_ok=True)
+    if not validate:
+        return
+    try:
+        validation = validate_study(out)
+        summary.setdefault("report", {}).update({k: str(v) for k, v in write_validation(validation, out).items()})
+        summary["validation"] = {"passed": validation.passed, "counts": validation.counts}
+    except Exception as err:  # as for the report: the runs are kept
+        summary["validation_error"] = f"{type(err).__name__}: {err}"

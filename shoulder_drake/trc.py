@@ -209,8 +209,11 @@ def read_trc(path: str | os.PathLike, *, gaps: GapPolicy = "raise") -> MarkerTra
     path = Path(path)
     if gaps not in ("raise", "interpolate", "keep"):
         raise ValueError(f"gaps must be 'raise', 'interpolate' or 'keep', got {gaps!r}")
-    with open(path, encoding="utf-8-sig", newline="") as fh:
-        lines = fh.read().splitlines()
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            lines = fh.read().splitlines()
+    except UnicodeDecodeError as e:
+        raise TrcFormatError(path, None, None, None, f"not UTF-8 text (byte {e.start}): is it a .trc file?") from None
 
     def err(line: int | None, col: int | None, name: str | None, msg: str) -> TrcFormatError:
         return TrcFormatError(path, line, col, name, msg)
@@ -355,7 +358,8 @@ def read_trc(path: str | os.PathLike, *, gaps: GapPolicy = "raise") -> MarkerTra
             total = int(nan[:, 2:].sum())
             raise err(line_no[r], c + 3, col_names[c + 2],
                       f"missing value (empty or NaN); {total} missing value(s) in all. "
-                      "Pass gaps='interpolate' to fill interior gaps linearly, or gaps='keep'")
+                      "Pass gaps='interpolate' (scenario field motion_gaps, CLI --motion-gaps) to fill interior "
+                      "gaps linearly, or gaps='keep'")
         if gaps == "interpolate":
             coords = coords.copy()
             for c in np.flatnonzero(nan[:, 2:].any(axis=0)):

@@ -8,13 +8,15 @@ poses and reports
   compression) and the shear magnitude JSF in the glenoid plane, and the
   stability flag: the JRF ray from the head centre meets the glenoid plane inside
   the outline (:mod:`shoulder_drake.analysis.joint_load`);
-* the humerothoracic flexion (elevation) and the scapular upward rotation (ISB,
-  Wu et al. 2005; :mod:`shoulder_drake.isb`), from the landmark frames.
+* the humerothoracic flexion (the elevation of the ISB YXY sequence, in whatever plane), its plane of
+  elevation (0 = abduction, π/2 = forward flexion; ill-defined with the arm hanging) and the scapular
+  upward rotation (ISB, Wu et al. 2005; :mod:`shoulder_drake.isb`), from the landmark frames.
 
 Ports:
     inputs  ``reaction_forces`` (the plant's), ``body_poses`` (the plant's).
     outputs ``jrf_G`` (3, N), ``joint_load`` (8: jrf_x, jrf_y, jrf_z, jrf (N), jrf_bw (%), jcf, jsf (N),
-            stable (1/0)), ``flexion`` (1, rad), ``scapula_upward_rotation`` (1, rad), ``p_GoH_G`` (3, m).
+            stable (1/0)), ``flexion`` (1, rad), ``plane_of_elevation`` (1, rad), ``scapula_upward_rotation``
+            (1, rad), ``p_GoH_G`` (3, m).
 """
 
 from __future__ import annotations
@@ -59,11 +61,12 @@ class JointLoadMonitor(LeafSystem):
             "jrf", ValueProducer(allocate=AbstractValue.Make((np.zeros(3), np.zeros(3))).Clone,
                                  calc=lambda c, v: v.set_value(self._calc_jrf(c))), both)
         self._angle_cache = self.DeclareCacheEntry(
-            "angles", ValueProducer(allocate=AbstractValue.Make((0.0, 0.0)).Clone,
+            "angles", ValueProducer(allocate=AbstractValue.Make((0.0, 0.0, 0.0)).Clone,
                                     calc=lambda c, v: v.set_value(self._calc_angles(c))), {self._poses_port.ticket()})
         self.DeclareVectorOutputPort("jrf_G", 3, lambda c, o: o.SetFromVector(self._jrf(c)[0]))
         self.DeclareVectorOutputPort("joint_load", len(JOINT_LOAD_FIELDS), self._calc_load)
         self.DeclareVectorOutputPort("flexion", 1, lambda c, o: o.SetFromVector([self._angles(c)[0]]))
+        self.DeclareVectorOutputPort("plane_of_elevation", 1, lambda c, o: o.SetFromVector([self._angles(c)[2]]))
         self.DeclareVectorOutputPort("scapula_upward_rotation", 1, lambda c, o: o.SetFromVector([self._angles(c)[1]]))
         self.DeclareVectorOutputPort("p_GoH_G", 3, lambda c, o: o.SetFromVector(self._jrf(c)[1]))
         del plant
@@ -71,7 +74,7 @@ class JointLoadMonitor(LeafSystem):
     def _jrf(self, context) -> tuple[np.ndarray, np.ndarray]:
         return self._jrf_cache.Eval(context)
 
-    def _angles(self, context) -> tuple[float, float]:
+    def _angles(self, context) -> tuple[float, float, float]:
         return self._angle_cache.Eval(context)
 
     def _calc_jrf(self, context) -> tuple[np.ndarray, np.ndarray]:
@@ -90,11 +93,13 @@ class JointLoadMonitor(LeafSystem):
         cols = joint_load_columns(jrf_G, p_GoH_G, self._outline, body_weight_N=self._body_weight)
         out.SetFromVector([float(cols[k]) for k in JOINT_LOAD_FIELDS])
 
-    def _calc_angles(self, context) -> tuple[float, float]:
+    def _calc_angles(self, context) -> tuple[float, float, float]:
+        """(humerothoracic elevation, scapular upward rotation, plane of elevation), rad."""
         poses = self._poses_port.Eval(context)
         lm = {name: poses[b] @ p for name, (b, p) in self._landmarks.items()}
         angles = isb.isb_angles(lm)
-        return float(angles["humerothoracic_elevation"]), float(angles["scapular_upward_rotation"])
+        return (float(angles["humerothoracic_elevation"]), float(angles["scapular_upward_rotation"]),
+                float(angles["ht_plane_of_elevation"]))
 
 
 def AddJointLoadMonitor(builder, model, name: str = "joint_load_monitor") -> JointLoadMonitor:

@@ -14,7 +14,7 @@ import shoulder_drake.systems
 
 
 def _modules():
-    names = set()
+    names = {"shoulder_drake"}
     for package in (shoulder_drake, shoulder_drake.systems, shoulder_drake.analysis):
         for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
             names.add(info.name)

@@ -79,3 +79,7 @@ def test_angles_match_the_isb_functions(rig):
     assert monitor.GetOutputPort("scapula_upward_rotation").Eval(mc)[0] == pytest.approx(
         angles["scapular_upward_rotation"])
     assert np.degrees(angles["humerothoracic_elevation"]) > 60  # yaw of 1 rad about thorax z raises the arm
+    # raising about the thorax z axis (lateral) is forward flexion: plane of elevation ~ +90 deg (ISB YXY)
+    plane = monitor.GetOutputPort("plane_of_elevation").Eval(mc)[0]
+    assert plane == pytest.approx(angles["ht_plane_of_elevation"])
+    assert abs(np.degrees(plane) - 90.0) < 20.0

@@ -28,7 +28,7 @@ def cli(*args, env=None, cwd=None):
 def tiny_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
     proc = cli("study", "--out", str(out), *TINY)
-    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     return out, proc
 
 
@@ -53,7 +53,13 @@ def test_cli_study_writes_every_file(tiny_study):
     assert set(summary["scenarios"]) == set(STUDY_SCENARIOS)
     assert "drake" in summary["versions"] and summary["wall_time_s"] > 0
     for name, entry in summary["scenarios"].items():
+        assert entry["status"] == "ok", (name, entry.get("error"))
         assert entry["wall_time_s"] > 0 and entry["settings"]["resolution"] in ("test", [3, 5])
+        # a 30 deg target cannot show the model's ROM: said in the summary and in the progress line
+        assert entry["target_peak_deg"] == pytest.approx(30.0, abs=1.0) and entry["rom_bounded_by_target"]
+    assert all("bounded by the target" in ln for ln in lines)
+    assert "Range of motion (deg)" in proc.stdout and "ssp-isp-tmi+rev" in proc.stdout.split("Range of motion")[1]
+    assert summary["validation"]["passed"] in (True, False) and "validation_md" in summary["report"]
     # the intact scenario: activations of all 19 segments; ssp: 18, no supraspinatus
     intact = pd.read_csv(out / "intact" / "timeseries.csv")
     ssp = pd.read_csv(out / "ssp" / "timeseries.csv")
@@ -89,7 +95,8 @@ def test_failing_scenario_is_isolated_and_flagged(tmp_path):
         del os.environ["SHOULDER_DRAKE_INJECT_NAN"]
     assert summary["scenarios"]["intact"]["status"] == "ok"
     failed = summary["scenarios"]["ssp"]
-    assert failed["status"] == "failed" and "non-finite" in failed["error"]
+    # the blow-up is caught by Drake (a NaN force) or by the divergence check (non-finite state)
+    assert failed["status"] == "failed" and ("NaN" in failed["error"] or "non-finite" in failed["error"])
     partial = pd.read_csv(tmp_path / "ssp" / "timeseries.csv")
     full = pd.read_csv(tmp_path / "intact" / "timeseries.csv")
     assert 0 < len(partial) < len(full)  # the log so far is kept
@@ -109,7 +116,8 @@ def test_serial_and_parallel_runs_give_identical_tables(tmp_path):
         assert list(a.columns) == list(b.columns) and "qp_solve_time_ms" in a.columns
         a, b = a.drop(columns="qp_solve_time_ms"), b.drop(columns="qp_solve_time_ms")
         assert a.equals(b), name  # bit for bit
-    assert (tmp_path / "serial" / "rom.csv").read_bytes() == (tmp_path / "parallel" / "rom.csv").read_bytes()
+    for table in ("rom.csv", "jrf_difference.csv"):
+        assert (tmp_path / "serial" / table).read_bytes() == (tmp_path / "parallel" / table).read_bytes(), table
 
 
 def test_scenario_file_and_bad_input(tmp_path):
@@ -163,3 +171,118 @@ def test_a_scenario_stops_when_the_arm_loses_its_target(tmp_path, monkeypatch):
     assert r.info["stopped"].startswith("tracking lost at t = 0.05 s: E")
     table = pd.read_csv(r.timeseries)
     assert 0 < len(table) <= 6 and table["time"].max() <= study.CHECK_PERIOD + 1e-9
+
+
+class _Log:
+    def __init__(self, t, data):
+        self._t, self._data = t, data
+
+    def sample_times(self):
+        return self._t
+
+    def data(self):
+        return self._data
+
+
+def _fake_diagram(n: int, nan_from: int | None):
+    """A stand-in for a ScenarioDiagram's logs: n samples at 1 ms from t = 0, NaN in every logged value from
+    sample nan_from on."""
+    from types import SimpleNamespace
+
+    from shoulder_drake.analysis.synthetic import GLENOID_OUTLINE_YZ, P_GOH_G
+
+    t = 1e-3 * np.arange(n)
+    rows = {"jrf_G": 3, "p_GoH_G": 3, "flexion": 1, "target_flexion": 1, "upward_rotation": 1,
+            "plane_of_elevation": 1, "activations": 2, "tracking_error": 2, "solve_time": 1, "solver_status": 1}
+    data = {name: np.full((k, n), 0.1) for name, k in rows.items()}
+    data["jrf_G"][0] = -300.0  # compressive, into the glenoid
+    data["p_GoH_G"][:] = P_GOH_G[:, None]
+    if nan_from is not None:
+        for x in data.values():
+            x[:, nan_from:] = np.nan
+    return SimpleNamespace(
+        logs={name: SimpleNamespace(FindLog=lambda context, log=_Log(t, x): log) for name, x in data.items()},
+        scenario=SimpleNamespace(log_period=0.01),
+        model=SimpleNamespace(glenoid_outline=GLENOID_OUTLINE_YZ, body_weight=700.0),
+        muscles=SimpleNamespace(segment_names=("a", "b")), landmark_names=("EM", "EL"))
+
+
+def test_a_failed_run_keeps_the_rows_before_its_blow_up():
+    from shoulder_drake.study import _timeseries
+
+    full = _timeseries(_fake_diagram(100, None), None)
+    assert len(full) == 10 and full["stable"].all() and np.allclose(full["jcf_N"], 300.0)
+    # NaN reached the logs at sample 45 (in the 5th 10 ms bin): bins 0-3 are kept, nothing after
+    cut = _timeseries(_fake_diagram(100, 45), None, finite_prefix=True)
+    assert len(cut) == 4 and np.isfinite(cut.drop(columns="stable").to_numpy(float)).all()
+    pd.testing.assert_frame_equal(cut, full.iloc[:4])
+    with pytest.raises(ValueError, match="NaN"):  # what a failed run's log did before: no log at all
+        _timeseries(_fake_diagram(100, 45), None)
+
+
+def test_a_study_folder_reports_its_last_run_only(tmp_path):
+    from shoulder_drake.analysis.report import make_report
+    from shoulder_drake.analysis.study_io import load_study
+    from shoulder_drake.analysis.synthetic import write_synthetic_study
+
+    write_synthetic_study(tmp_path, scenarios=("intact", "ssp", "intact+rev"))
+    assert (tmp_path / "figures" / "joint_loads_reverse.png").exists() is False
+    make_report(tmp_path)
+    assert (tmp_path / "figures" / "joint_loads_reverse.png").is_file()
+    # a later run of two scenarios into the same folder: its summary lists only them
+    write_synthetic_study(tmp_path, scenarios=("intact", "ssp"))
+    assert load_study(tmp_path).names == ("intact", "ssp")
+    written = make_report(tmp_path)
+    assert "joint_loads_reverse" not in written and not (tmp_path / "figures" / "joint_loads_reverse.png").exists()
+    assert list(pd.read_csv(tmp_path / "rom.csv")["scenario"]) == ["intact", "ssp"]
+    # without a summary every folder counts
+    (tmp_path / "summary.json").unlink()
+    assert set(load_study(tmp_path).names) == {"intact", "ssp", "intact+rev"}
+
+
+def test_custom_scenarios_get_their_load_figures(tmp_path):
+    import json as _json
+
+    from shoulder_drake.analysis.figures import native_scenarios, reverse_scenarios
+    from shoulder_drake.analysis.report import make_report
+    from shoulder_drake.analysis.study_io import load_study
+    from shoulder_drake.analysis.synthetic import write_synthetic_study
+
+    write_synthetic_study(tmp_path, scenarios=("ssp", "ssp+rev"))
+    # rename them into custom scenarios, described in the summary
+    summary = _json.loads((tmp_path / "summary.json").read_text())
+    for old, new in (("ssp", "my-tear"), ("ssp+rev", "my-tear-rsa")):
+        (tmp_path / old).rename(tmp_path / new)
+        summary["scenarios"][new] = summary["scenarios"].pop(old)
+    (tmp_path / "summary.json").write_text(_json.dumps(summary))
+    study = load_study(tmp_path)
+    assert native_scenarios(study) == ["my-tear"] and reverse_scenarios(study) == ["my-tear-rsa"]
+    written = make_report(tmp_path)
+    assert {"joint_loads_tears", "joint_loads_reverse"} <= set(written)
+
+
+@pytest.mark.parametrize("body, message", [
+    ('reverse = "no"', "'reverse' must be true or false"),
+    ("resolution = 5", "'resolution' must be a name"),
+    ("resolution = [4, true]", "'resolution' must be a name"),
+    ("mesh_dir = 5", "'mesh_dir' must be a folder path"),
+    ('mesh_dir = "no-such-folder"', "'mesh_dir': no folder"),
+    ("motion = 3", "'motion' must be a .trc file path"),
+    ('motion_gaps = "fill"', "'motion_gaps' must be 'raise', 'interpolate' or 'keep'"),
+    ("[scenario.controller]\nlandmark_weights = 3", "'controller.landmark_weights' must be a table of numbers"),
+    ('[scenario.controller]\nactivation_weight = "big"', "'controller.activation_weight' must be a number"),
+    ("[scenario.controller]\nstability_constraint = 1", "'controller.stability_constraint' must be true or false"),
+    ("peak_flexion_deg = 190", "scenario\\[0\\] 'x': field 'peak_flexion_deg' must be in"),
+])
+def test_bad_scenario_fields_are_named(tmp_path, body, message):
+    f = tmp_path / "bad.toml"
+    f.write_text('[[scenario]]\nname = "x"\n' + body + "\n")
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenarios(f)
+    assert str(err.value).startswith(f"{f}: scenario[0] 'x': ")  # the file, the scenario, then the field
+
+
+@pytest.mark.parametrize("name", ["../x", "a/b", ".hidden", ""])
+def test_a_scenario_name_must_be_a_folder_name(name):
+    with pytest.raises(ScenarioError, match="name"):
+        Scenario(name=name)

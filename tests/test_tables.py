@@ -222,8 +222,9 @@ def test_summary_validation_and_custom_scenarios(tmp_path):
     study = tmp_path / "s"
     write_synthetic_study(study, scenarios=("intact",))
     write_timeseries(synthetic_timeseries(), study / "my-tear" / "timeseries.csv")
+    assert load_study(study).names == ("intact",)  # not of the run summary.json describes: not reported
     with pytest.raises(ValueError, match=r"my-tear.*give 'torn' and 'reverse'.*scenarios\.my-tear"):
-        load_study(study)
+        load_study(study, scenarios=["intact", "my-tear"])
     summary = json.loads((study / "summary.json").read_text())
     summary["scenarios"]["my-tear"] = {"status": "ok", "torn": ["teres_major"], "reverse": False}
     write_json_atomic(summary, study / "summary.json")

@@ -275,3 +275,10 @@ def test_bodies():
     assert landmarks_of("humerus", ["IJ", "EM", "GH", "TS"]) == ["EM", "GH"]
     with pytest.raises(ValueError, match="unknown body"):
         landmarks_of("femur", [])
+
+
+def test_a_file_that_is_not_text_is_named(tmp_path):
+    path = tmp_path / "capture.trc"
+    path.write_bytes(b"PathFileType\t4\t(X/Y/Z)\t\xff\xfe\x00binary")
+    with pytest.raises(TrcFormatError, match=r"capture\.trc.*not UTF-8"):
+        read_trc(path)
