@@ -8,6 +8,10 @@ state under that activation), and for each segment inserting on the humerus it p
 * the moment arm of that force about the GH centre (mm, moment per unit activation / force),
   split into **elevation** (about e = h x y, h the humerus axis GH -> elbow centre, y up: + raises
   the arm), **axial** (about h) and **plane** (about h x e: + swings the arm towards e);
+* ``+wrap``: the elevation moment arm with the segment's reactions on the humerus's own wrap
+  surfaces added (e.g. the deltoids on ``hhead``, a sphere 6 mm off the GH centre), split per unit
+  activation as the controller's basis splits them (a reaction follows its segment's tension,
+  :class:`shoulder_drake.systems.membrane_muscles.MembraneMuscles`): the moment the QP sees;
 * passive (all activations 0, settled again): the force on the insertion nodes (N), its elevation
   moment (N m), the segment's mean fibre stretch, and the Seth lines' length over their length at rest;
 * the moment arms for the Seth 2019 lines of the segment (``[segments.sources] grouping`` of
@@ -36,6 +40,9 @@ infraspinatus          +15 /  +1  +12 /  +7   +9 / +12   +6 / +14
 pectoralis major stern -25 / -12  -35 /  -8  -48 / -18  -44 / -21
 =====================  =========  =========  =========  =========
 
+Adding the reactions on the humerus's own wrap surfaces (``+wrap``) moves no elevation moment arm by more
+than 2 mm (measured 2026-12-18 at 17.5 / 60 / 100 / 125°; e.g. deltoid anterior at rest -4 -> -4, teres
+minor at 100° -11 -> -13): the ``hhead`` reaction passes within a few mm of the GH centre.
 So at rest the membrane deltoid barely elevates the arm (the infraspinatus and supraspinatus do),
 and above 90° the posterior deltoid elevates where Seth's line does not. Passive: nearly all of the
 passive resistance to flexion is the sternal pectoralis major, mean fibre stretch 1.15 / 1.28 / 1.38
@@ -112,6 +119,24 @@ def settled_loads(sd, q, activation):
     return pc, loads, diagnostics(membranes, state, R_WS, p_WS, a, loads=loads)
 
 
+def humerus_wrap_moments(sd, loads, activation: float, humerus: int, p_WGH: np.ndarray) -> np.ndarray:
+    """(n_segments, 3) moment about GH (N m, world) per unit activation of each segment's reactions on the
+    humerus's wrap surfaces, split as the controller's basis splits them: a segment's reactions follow its
+    tension T = T_pas + a T_act, so the share per unit activation is T_act / (T_pas + a T_act)."""
+    membranes = sd.muscles.membranes
+    S = len(membranes.segment_names)
+    t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
+    t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
+    t_now = t_pas + activation * t_act
+    share = np.divide(t_act, t_now, out=np.zeros(S), where=t_now > 0)
+    on = np.asarray(sd.muscles.surface_body)[loads.contact_surface] == humerus
+    seg = membranes.node_segment[loads.contact_node[on]]
+    M = np.cross(loads.contact_point[on] - p_WGH, loads.contact_force[on]) * share[seg][:, None]
+    out = np.zeros((S, 3))
+    np.add.at(out, seg, M)
+    return out
+
+
 def seth_moment_arm(lines, names, pose_of, p_WGH) -> np.ndarray | None:
     """Force-weighted moment arm vector (m, world) of the named Seth lines' humeral segment about GH."""
     total, weight = np.zeros(3), 0.0
@@ -163,8 +188,10 @@ def main(argv=None) -> int:
         print(f"humerothoracic elevation {elevation[k]:.1f} deg: moment arms at probe activation {args.activation:g} "
               f"(mm: elevation / axial / plane); passive (activation 0): force N, elevation moment N m, mean fibre "
               f"stretch, and the Seth lines' length over their length at rest")
-        print(f"  {'segment':28s} {'F/Fmax':>6s}   {'membrane':>17s}   {'Seth lines':>17s}   "
+        print(f"  {'segment':28s} {'F/Fmax':>6s}   {'membrane':>17s} {'+wrap':>5s}   {'Seth lines':>17s}   "
               f"{'passive':>7s} {'M_elev':>6s} {'stretch':>7s} {'Seth':>5s}")
+        humerus = int(sd.model.bodies["humerus"].index())
+        wrap_moment = humerus_wrap_moments(sd, loads, args.activation, humerus, p_WGH)
         for s in crossing:
             name = membranes.segment_names[s]
             on = (loads.attached_segment == s) & (loads.attached_end == 1)
@@ -177,7 +204,9 @@ def main(argv=None) -> int:
             Fp = passive.attached_passive[on0]
             m_elev = axes[0] @ np.cross(passive.attached_point[on0] - p_WGH, Fp).sum(axis=0)
             length = seth_length(lines, grouping[name], pose_of)
-            print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)}   {seth_txt}   "
+            with_wrap = axes[0] @ (np.cross(loads.attached_point[on] - p_WGH, F).sum(axis=0) + wrap_moment[s])
+            print(f"  {name:28s} {f / fmax[name]:6.2f}   {' '.join(f'{x:+5.0f}' for x in arm)} "
+                  f"{with_wrap / max(f, 1e-12) * 1e3:+5.0f}   {seth_txt}   "
                   f"{np.linalg.norm(Fp.sum(axis=0)):7.0f} {m_elev:+6.1f} {diag.mean_stretch[s]:7.2f} "
                   f"{length / rest_length[name]:5.2f}")
     return 0
