@@ -58,6 +58,45 @@ class ActivationBasis:
         return cls(tuple(segment_names), (), np.zeros((0, 6)), np.zeros((len(segment_names), 0, 6)))
 
 
+def wrap_reaction_shares(tension_passive: np.ndarray, tension_active: np.ndarray, activations: np.ndarray,
+                         reaction_N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How each segment's wrap reactions split into the passive basis and the basis per unit activation.
+
+    A frictionless wrap presses on its surface in proportion to the tension over it, so the reactions
+    follow the tension T(a) = T_pas + a T_act: at the activations a the membranes were stepped with they
+    are exactly the penalty reactions R, and a unit of activation adds R T_act / T(a). Only the part of
+    R the tension can carry follows it, though: in equilibrium the resultant of a membrane's wrap
+    reactions is at most the sum of its end forces (2 T sin(θ/2) ≤ 2 T for a wrap angle θ; T here is the
+    summed attached-node force magnitude of both ends, i.e. 2 T). A resultant beyond it is no tension
+    effect but a transient (nodes that overshot into the surface) and stays with the state. Without this
+    cap a slack muscle (T_pas ≈ 0) gave R / a per unit activation: at a = 0.08 the teres minor's 15 nodes
+    hitting its wrap became 4.6 kN per unit activation for one step (measured, 9 x 17 mesh), and the QP
+    co-activated every muscle.
+
+    Args:
+        tension_passive, tension_active: (S,) summed attached-node force magnitudes, passive and per unit
+            activation [N].
+        activations: (S,) the activations the membranes were stepped with.
+        reaction_N: (S,) magnitude of the resultant of each segment's wrap reactions [N].
+
+    Returns:
+        (share_passive, share_active), each (S,): a segment's reaction R enters the basis as
+        ``share_passive R`` (passive) and ``share_active R`` (per unit activation), with
+        ``share_passive + a share_active = 1`` and ``share_active |R| <= T_act``.
+
+    >>> sp, sa = wrap_reaction_shares(np.array([0.0, 0.0]), np.array([100.0, 100.0]), np.array([0.5, 0.5]),
+    ...                               np.array([30.0, 200.0]))
+    >>> sa.round(3).tolist(), (sp + 0.5 * sa).tolist()   # the second: 200 N > T = 50 N, capped
+    ([2.0, 0.5], [1.0, 1.0])
+    """
+    t_pas, t_act = np.asarray(tension_passive, float), np.asarray(tension_active, float)
+    a, r = np.asarray(activations, float), np.asarray(reaction_N, float)
+    t_now = t_pas + a * t_act
+    follow = np.where(r > t_now, t_now / np.where(r > 0, r, 1.0), 1.0)  # the part the tension can carry
+    share_active = np.where(t_now > 0, follow * t_act / np.where(t_now > 0, t_now, 1.0), 0.0)
+    return 1.0 - a * share_active, share_active
+
+
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (..., 3) arrays (``np.cross`` without its per-call overhead).
 

@@ -50,7 +50,8 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from shoulder_drake.membrane_coupling import CouplingLines, CouplingModel
 from shoulder_drake.membrane_step import MembraneState, diagnostics, membrane_loads, step
 from shoulder_drake.muscle_assembly import MuscleAssembly
-from shoulder_drake.muscle_basis import ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial
+from shoulder_drake.muscle_basis import (ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial,
+                                         wrap_reaction_shares)
 
 #: Diagnostics per segment, in the order of the ``diagnostics`` output.
 DIAGNOSTIC_FIELDS = ("origin_force_N", "insertion_force_N", "mean_stretch", "max_stretch", "wrap_contacts",
@@ -74,7 +75,9 @@ class MembraneMuscles(LeafSystem):
             magnitudes, passive and per unit activation), around the activations the membranes were
             stepped with: a frictionless wrap presses on its surface in proportion to the tension over
             it, so raising a muscle's activation raises its wrap reaction at once. At those activations
-            the reactions are exactly the membranes' penalty reactions. False: the reactions are passive
+            the reactions are exactly the membranes' penalty reactions. Only the part of a segment's
+            resultant reaction its tension can carry (at most T) follows it
+            (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`). False: the reactions are passive
             (fixed at the state), the exact split of the forces at a fixed state.
     """
 
@@ -235,10 +238,9 @@ class MembraneMuscles(LeafSystem):
                 t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
                 t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
                 a = self._stored(context)[6 * self._N: 6 * self._N + S]
-                t_now = t_pas + a * t_act
-                ok = t_now > 0
-                share_pas = np.where(ok, t_pas / np.where(ok, t_now, 1.0), 1.0)
-                share_act = np.where(ok, t_act / np.where(ok, t_now, 1.0), 0.0)
+                resultant = np.linalg.norm(np.stack(
+                    [np.bincount(seg, loads.contact_force[:, k], minlength=S) for k in range(3)], axis=1), axis=1)
+                share_pas, share_act = wrap_reaction_shares(t_pas, t_act, a, resultant)
                 np.add.at(passive, cols, share_pas[seg][:, None] * F_c)
                 np.add.at(active, (seg, cols), share_act[seg][:, None] * F_c)
             else:

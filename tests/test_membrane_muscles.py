@@ -434,3 +434,28 @@ def test_wrap_reactions_follow_the_tension_they_come_from(skeleton, coarse):
     assert np.abs(d_follow - d_exact)[cols].max() > 1.0  # N: the reactions grew with the tension
     others = [k for k in range(len(coarse.body_indices)) if k not in cols]
     np.testing.assert_allclose(d_follow[others], d_exact[others], atol=1e-9)
+
+
+def test_wrap_reaction_shares_follow_the_tension_only_as_far_as_it_can_carry():
+    from shoulder_drake.muscle_basis import wrap_reaction_shares
+
+    rng = np.random.default_rng(3)
+    t_pas, t_act = rng.random(200) * 50.0, rng.random(200) * 500.0
+    t_pas[:20] = 0.0  # slack muscles
+    a = rng.random(200)
+    a[:10] = 0.0
+    r = rng.random(200) * 2.0 * (t_pas + a * t_act) + rng.random(200)  # some beyond the tension
+    sp, sa = wrap_reaction_shares(t_pas, t_act, a, r)
+    # exact at the activations the membranes were stepped with, and never more per unit activation than
+    # the tension a unit of activation adds
+    np.testing.assert_allclose(sp + a * sa, 1.0, rtol=0, atol=1e-12)
+    assert np.all(sa * r <= t_act * (1 + 1e-12)) and np.all(sa >= 0)
+    # within the tension: the split of the tension itself
+    t_now = t_pas + a * t_act
+    within = (r <= t_now) & (t_now > 0)
+    np.testing.assert_allclose(sa[within], t_act[within] / t_now[within])
+    # the measured case: a slack teres minor at a = 0.08 with a 4.6 kN overshoot no longer gives R / a
+    sp1, sa1 = wrap_reaction_shares(np.array([0.0]), np.array([300.0]), np.array([0.08]), np.array([4600.0]))
+    assert sa1[0] * 4600.0 == pytest.approx(300.0) and sa1[0] * 4600.0 < 4600.0 / 0.08
+    # no tension at all: everything stays with the state
+    assert wrap_reaction_shares(np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1)) == (1.0, 0.0)

@@ -67,6 +67,7 @@ sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
 from shoulder_drake.membrane_step import diagnostics, membrane_loads, settle  # noqa: E402
+from shoulder_drake.muscle_basis import wrap_reaction_shares  # noqa: E402
 from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
 from shoulder_drake.scenario import Scenario  # noqa: E402
 
@@ -122,13 +123,16 @@ def settled_loads(sd, q, activation):
 def humerus_wrap_moments(sd, loads, activation: float, humerus: int, p_WGH: np.ndarray) -> np.ndarray:
     """(n_segments, 3) moment about GH (N m, world) per unit activation of each segment's reactions on the
     humerus's wrap surfaces, split as the controller's basis splits them: a segment's reactions follow its
-    tension T = T_pas + a T_act, so the share per unit activation is T_act / (T_pas + a T_act)."""
+    tension T = T_pas + a T_act, as far as the tension can carry them
+    (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`)."""
     membranes = sd.muscles.membranes
     S = len(membranes.segment_names)
     t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
     t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
-    t_now = t_pas + activation * t_act
-    share = np.divide(t_act, t_now, out=np.zeros(S), where=t_now > 0)
+    seg_all = membranes.node_segment[loads.contact_node]
+    resultant = np.linalg.norm(np.stack([np.bincount(seg_all, loads.contact_force[:, k], minlength=S)
+                                         for k in range(3)], axis=1), axis=1)
+    _, share = wrap_reaction_shares(t_pas, t_act, np.full(S, activation), resultant)
     on = np.asarray(sd.muscles.surface_body)[loads.contact_surface] == humerus
     seg = membranes.node_segment[loads.contact_node[on]]
     M = np.cross(loads.contact_point[on] - p_WGH, loads.contact_force[on]) * share[seg][:, None]
@@ -156,7 +160,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--elevations", type=float, nargs="+", default=[17.5, 60.0, 100.0, 125.0, 145.0])
     parser.add_argument("--activation", type=float, default=0.2, help="probe activation of every segment")
-    parser.add_argument("--resolution", default="default")
+    parser.add_argument("--resolution", default="default", help="'default', 'test' or NxM (nodes across x along)")
     args = parser.parse_args(argv)
     reference = reference_dir()
     if reference is None:
@@ -168,7 +172,8 @@ def main(argv=None) -> int:
                 for s in segments}
     fmax = {s["name"]: s["max_isometric_force"] for s in segments}
 
-    sd = build_scenario_diagram(Scenario.from_name("intact", resolution=args.resolution))
+    resolution = args.resolution if "x" not in args.resolution else tuple(int(n) for n in args.resolution.split("x"))
+    sd = build_scenario_diagram(Scenario.from_name("intact", resolution=resolution))
     plant, membranes = sd.model.plant, sd.muscles.membranes
     crossing = [k for k, s in enumerate(sd.muscles.segments) if s.insertion_body == "humerus"]
     elevation = np.degrees(sd.motion.flexion)
