@@ -98,6 +98,7 @@ def _print_tables(report: dict) -> None:
     for key, title in (("rom", "Range of motion (deg)"), ("jrf_difference", "Mean |JRF| difference from intact (%)")):
         if key in report:
             table = pd.read_csv(report[key])
+            table["torn"] = table["torn"].fillna("")  # intact: no torn muscle, not a missing value
             print(f"\n{title} ({report[key]}):\n{table.to_string(index=False, float_format=lambda v: f'{v:.1f}')}\n")
 
 
