@@ -166,7 +166,7 @@ class CouplingModel:
     def lines(self, x: ArrayLike, v: ArrayLike, activation: ArrayLike, h: float, *,
               surfaces: tuple[ArrayLike, ArrayLike] | None = None, surface_velocity=None) -> CouplingLines:
         """The implicit stiffness lines of the membranes at state (x, v): from each attached node's
-        :meth:`attachment_stiffness` and from each active wrap contact's penalty k n nᵀ (on the surface's
+        :meth:`attachment_stiffness` and from each active wrap contact's penalty k (1 + tau/h) n nᵀ (on the surface's
         bone).
 
         With ``lump`` (default) each attachment (segment, end, bone) and each segment's contacts with one
@@ -205,7 +205,9 @@ class CouplingModel:
             pts = x[m.pair_node[on]]
             vel = surface_velocity(s, pts) if surface_velocity is not None else np.zeros_like(pts)
             n = nrm[on]
-            Kc = m.pair_k[on][:, None, None] * (n[:, :, None] * n[:, None, :])
+            # the contacts' dissipation k tau n.(v - v_S) acts on the bone's velocity change like a stiffness
+            # k tau / h (membrane_step.build_model's contact_dissipation_time)
+            Kc = (m.pair_k[on] * (1.0 + m.contact_dissipation_time / h))[:, None, None] * (n[:, :, None] * n[:, None, :])
             key = s * m.n_segments + m.node_segment[m.pair_node[on]]
             _, first, group = np.unique(key, return_index=True, return_inverse=True)
             groups.append((self.surface_body[s], pts, vel, Kc, (first, group.ravel())))

@@ -17,7 +17,9 @@ k d(x_new) n is linearised about the surfaces' poses at the END of the step: d_1
 of x against them, d(x_new) ~ d_1 - h n.v_new; pairs enter if d_1 > 0 or d_1 - h n.v > 0,
 so a node riding on a moving bone keeps its contact and a fast node is caught before it
 tunnels (within the step the linear model may pull a leaving node back a little: it damps
-contact bounces). A node at rest that the step itself pulls into a surface (an activation
+contact bounces). With a ``contact_dissipation_time`` tau the penalty is k (d - tau v_n) n, v_n the
+normal velocity relative to the surface, implicit as well (h k tau n n^T in the matrix): a penetration d
+then leaves at d / (h + tau) instead of d / h, so a node does not jump off its surface. A node at rest that the step itself pulls into a surface (an activation
 onset) is not predicted; if such a node would end deeper than ``recheck_depth`` (0.5 mm), the
 step is solved once more with it in the contact set (measured: a 3.3 mm onset overshoot
 becomes 0.8 mm, the penalty's own working depth there being ~1 mm). This is the standard
@@ -116,6 +118,10 @@ MAX_BAND = 400
 #: Depth [m] beyond which a node that was not in the step's contact set triggers a re-solve
 #: with it: a few times the penalty's working depth (force / 1e5 N/m ~ 0.1 mm at ~10 N per node).
 RECHECK_DEPTH = 5e-4
+#: Dissipation time of the wrap contacts [s] (default of :func:`build_model`: none). With it the penalty is
+#: k (d - tau v_n) along the normal, v_n the node's normal velocity relative to the surface; see
+#: :func:`build_model`.
+CONTACT_DISSIPATION_TIME = 0.0
 
 
 @dataclass(frozen=True)
@@ -214,6 +220,7 @@ class MembraneModel:
         carrier: (Ni, Na) sparse weights of the carrier velocity of each interior node.
         recheck_depth: a step is re-solved once when nodes that were outside its linearised
             contact set would end deeper than this inside a surface [m] (None: never).
+        contact_dissipation_time: tau [s] of the wrap contacts' normal dissipation (0: none).
     """
 
     elements: MembraneElements
@@ -236,6 +243,7 @@ class MembraneModel:
     gravity: NDArray[np.float64]
     carrier: sp.csr_matrix
     recheck_depth: float | None
+    contact_dissipation_time: float
     _band: _Band = field(repr=False)
     _interior_pos: NDArray[np.int64] = field(repr=False)
     _work: Workspace = field(repr=False, default=None)  # type: ignore[assignment]
@@ -278,7 +286,8 @@ def build_model(segments: Sequence[SegmentSpec], surfaces: WrapSet, *,
                 young: float = MATRIX_YOUNG, poisson: float = MATRIX_POISSON,
                 solver: str = "auto", recheck_depth: float | None = RECHECK_DEPTH,
                 fibre_lines: bool = True, wrap_stiffness_scales_with_thickness: bool = False,
-                k_wrap_max: float = np.inf) -> MembraneModel:
+                k_wrap_max: float = np.inf,
+                contact_dissipation_time: float = CONTACT_DISSIPATION_TIME) -> MembraneModel:
     """Assemble the membranes of the given segments into one model.
 
     Args:
@@ -294,6 +303,12 @@ def build_model(segments: Sequence[SegmentSpec], surfaces: WrapSet, *,
         solver: "auto", "band" or "sparse" (the interior linear solver).
         recheck_depth: re-solve a step when a node outside its contact set would end deeper
             than this inside a surface [m]; None disables the check.
+        contact_dissipation_time: tau [s]: a node in contact feels k (d - tau v_n) n, v_n = n.(v - v_S)
+            its normal velocity relative to the surface (inelastic contact). Without it the implicit
+            penalty returns a penetration d as an outward velocity ~d/h, the node leaves the surface
+            the next step and falls back the one after (contact chatter, README); with tau = h the
+            normal approach is dissipated within the step. The surface's velocity comes with the step
+            (``w_WS``, ``v_WSo``); without it the surfaces count as still.
         wrap_stiffness_scales_with_thickness: the penalty of a pair is ``k_wrap`` times the node's
             membrane thickness over 1 cm (the study's 1e5 N/m is for its 1 cm default membrane; a
             membrane n times thicker carries n times the tension and presses n times harder on a
@@ -419,6 +434,7 @@ def build_model(segments: Sequence[SegmentSpec], surfaces: WrapSet, *,
         segment_names=tuple(s.name for s in used), segment_muscles=tuple(s.muscle for s in used),
         k_wrap=float(k_wrap), pair_k=pair_k, alpha=float(alpha), beta=float(beta), gravity=g, carrier=carrier,
         recheck_depth=None if recheck_depth is None else float(recheck_depth),
+        contact_dissipation_time=float(contact_dissipation_time),
         _band=band, _interior_pos=interior_pos)
 
 
@@ -504,7 +520,7 @@ def _check_inputs(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p
 
 def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: ArrayLike,
          R_WS: ArrayLike, p_WS: ArrayLike, activation: ArrayLike | None = None,
-         h: float = 1e-3) -> MembraneState:
+         h: float = 1e-3, w_WS: ArrayLike | None = None, v_WSo: ArrayLike | None = None) -> MembraneState:
     """Advance all membranes by one linearly-implicit backward-Euler step.
 
     Args:
@@ -518,6 +534,8 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         p_WS: (S, 3) wrap-surface origins (world) at the end of the step [m].
         activation: (n_segments,) activations in [0, 1] (default 0).
         h: time step [s].
+        w_WS, v_WSo: (S, 3) the surfaces' angular velocities [rad/s] and the velocities of their
+            origins [m/s] (world, end of the step), for the contacts' dissipation (default: still).
 
     Returns:
         The new :class:`MembraneState` (attached nodes at ``x_att``, ``v_att``).
@@ -580,10 +598,16 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         d_pred = d1 - h * vn
         on = np.isfinite(d1) & ((d1 > 0.0) | (d_pred > 0.0)) & has_normal
         fp = np.where(on, model.pair_k * d_pred, 0.0)[:, None] * nrm
+        tau = model.contact_dissipation_time
+        vs = None
+        if tau > 0:  # - k tau n.(v_new - v_S) n, implicit: its h k tau n n^T joins the penalty's h^2 k n n^T
+            vs = _surface_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
+            vn_rel = np.where(has_normal, (nrm * (v[model.pair_node] - vs)).sum(axis=1), 0.0)
+            fp -= np.where(on, model.pair_k * tau * vn_rel, 0.0)[:, None] * nrm
         fw = np.bincount(band.pair_dof, weights=fp.ravel(), minlength=3 * model.n_nodes).reshape(-1, 3)
         rhs_I += fw[I]
         # k n n^T of the pairs in contact, into the same weight buffer as the elements'
-        Kw = (model.pair_k * on)[:, None, None] * (nrm[:, :, None] * nrm[:, None, :])
+        Kw = (model.pair_k * on * (1.0 + tau / h))[:, None, None] * (nrm[:, :, None] * nrm[:, None, :])
         np.take(Kw.reshape(-1), band.pair_sel, out=model._sel_buf[len(band.elem_sel):])
     else:
         model._sel_buf[len(band.elem_sel):] = 0.0
@@ -594,7 +618,7 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
     b = h * rhs_I.ravel()
     dv = _solve(band, storage, b).reshape(-1, 3)
     if len(model.pair_node) and model.recheck_depth is not None:
-        dv = _recheck_contacts(model, x, v, dv, h, R, p, on, d_pred, nrm, storage, b)
+        dv = _recheck_contacts(model, x, v, dv, h, R, p, on, d_pred, nrm, storage, b, w_WS, v_WSo)
     v_new = v.copy()
     x_new = x.copy()
     v_new[I] = vI + dv
@@ -606,9 +630,18 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
     return MembraneState(x=x_new, v=v_new)
 
 
+def _surface_velocity(points: NDArray, surface: NDArray, p_WS: NDArray, w_WS, v_WSo) -> NDArray:
+    """(n, 3) velocity of the surface-fixed points at ``points`` on surfaces ``surface`` (zero without
+    the surfaces' velocities)."""
+    if w_WS is None or v_WSo is None:
+        return np.zeros_like(points)
+    w, v = np.asarray(w_WS, dtype=float)[surface], np.asarray(v_WSo, dtype=float)[surface]
+    return v + cross3(w, points - p_WS[surface])
+
+
 def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray, h: float,
                       R: NDArray, p: NDArray, on: NDArray, d_pred: NDArray, nrm: NDArray,
-                      storage: NDArray, b: NDArray) -> NDArray:
+                      storage: NDArray, b: NDArray, w_WS=None, v_WSo=None) -> NDArray:
     """Re-solve once if nodes outside the linearised contact set would end deeper than
     ``model.recheck_depth`` inside a surface (e.g. at an activation onset, when a node at rest
     is pulled into a surface it does not touch yet); those pairs join the set."""
@@ -630,10 +663,16 @@ def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray,
     # depth may be meaningless: -inf for a node that comes in past a cylinder's end).
     n_new = n_end[sel]
     d_eff = d_end[sel] + h * (n_new * dv[pos[model.pair_node[new]]]).sum(axis=1)
+    tau = model.contact_dissipation_time
+    f_new = k * d_eff
+    if tau > 0:  # the same dissipation as the step's own pairs, about the start velocity
+        nodes_new = model.pair_node[new]
+        vs = _surface_velocity(x[nodes_new], model.pair_surface[new], p, w_WS, v_WSo)
+        f_new = f_new - k * tau * (n_new * (v[nodes_new] - vs)).sum(axis=1)
     b2 = b.reshape(-1, 3).copy()
-    np.add.at(b2, pos[model.pair_node[new]], (h * k * d_eff)[:, None] * n_new)
+    np.add.at(b2, pos[model.pair_node[new]], (h * f_new)[:, None] * n_new)
     tgt = band.pair_sel_dof[new]
-    Kn = (h * h * k)[:, None, None] * (n_new[:, :, None] * n_new[:, None, :])
+    Kn = (h * h * k * (1.0 + tau / h))[:, None, None] * (n_new[:, :, None] * n_new[:, None, :])
     ok = tgt >= 0
     st2 = storage.copy()
     np.add.at(st2, tgt[ok], Kn[ok])
@@ -740,7 +779,8 @@ class MembraneLoads:
 
 
 def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,
-                   activation: ArrayLike | None = None) -> MembraneLoads:
+                   activation: ArrayLike | None = None, w_WS: ArrayLike | None = None,
+                   v_WSo: ArrayLike | None = None) -> MembraneLoads:
     """Forces on attached nodes (passive + per unit activation) and wrap reactions.
 
     Args:
@@ -749,6 +789,8 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         R_WS, p_WS: current wrap-surface poses (world).
         activation: activations, used only for the damping reactions (the fibre damping
             depends on the fibre stiffness); the elastic forces are returned as a basis.
+        w_WS, v_WSo: the surfaces' velocities, as for :func:`step` (the contacts' dissipation
+            reacts on the surfaces too; the normal force on a node is never a pull).
 
     Returns:
         :class:`MembraneLoads`.
@@ -774,7 +816,13 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
     if len(model.pair_node):
         depth, nrm = depth_normal(state.x[model.pair_node], model.pair_surface, model.surfaces, R, p)
         on = (depth > 0) & np.isfinite(nrm).all(axis=1)
-        cf = -(model.pair_k[on] * depth[on])[:, None] * nrm[on]  # reaction on the surface
+        fn = model.pair_k[on] * depth[on]
+        if model.contact_dissipation_time > 0 and on.any():
+            nodes = model.pair_node[on]
+            vs = _surface_velocity(state.x[nodes], model.pair_surface[on], p, w_WS, v_WSo)
+            vn_rel = (nrm[on] * (state.v[nodes] - vs)).sum(axis=1)
+            fn = np.maximum(fn - model.pair_k[on] * model.contact_dissipation_time * vn_rel, 0.0)
+        cf = -fn[:, None] * nrm[on]  # reaction on the surface
     else:
         on = np.zeros(0, bool)
         cf = np.zeros((0, 3))

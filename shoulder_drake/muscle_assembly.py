@@ -60,6 +60,13 @@ MEMBRANE_OPTIONS = {
     # contacts at the default mesh, so 1e5 N/m each is at that limit already. Measured penetration of the
     # reference-strength membranes at full activation: 0.5-1.6 mm (diagnostics' max wrap depth).
     "wrap_stiffness_scales_with_thickness": False,
+    # Inelastic wrap contact, dissipation time 1 ms = the 1 ms step (numerical, like the penalty itself;
+    # a physical argument, not a tissue property): muscle gliding on bone over bursae and fascia does not
+    # bounce, and with tau = h the step dissipates a node's normal approach within the step instead of
+    # returning its penetration d as an outward velocity d/h. Without it the contacts chattered (in and out
+    # on alternate steps), measured at 9 x 17 at rest: the force per unit activation changed by 342 N
+    # from one step to the next (median over steps of the largest change), 14 N with it (tools/trace_steps.py).
+    "contact_dissipation_time": 1e-3,
 }
 
 

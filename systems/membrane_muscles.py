@@ -205,18 +205,20 @@ class MembraneMuscles(LeafSystem):
         v_att = v0[ca] + cross3(w[ca], x_att - p[ca])
         R_WS = R[cs] @ self._m.R_BS
         p_WS = np.einsum("sij,sj->si", R[cs], self._m.p_BS) + p[cs]
+        w_WS = w[cs]  # the surfaces' velocities, for the contacts' dissipation
+        v_WSo = v0[cs] + cross3(w[cs], p_WS - p[cs])
         z = self._stored(context)
         stored = self.membrane_state(context)
         elapsed = context.get_time() - z[-1]
         if elapsed > 1e-12:
             a = z[6 * self._N: 6 * self._N + self._S]
-            state = step(self._model, stored, x_att, v_att, R_WS, p_WS, a, elapsed)
+            state = step(self._model, stored, x_att, v_att, R_WS, p_WS, a, elapsed, w_WS=w_WS, v_WSo=v_WSo)
         else:  # no step due (the initial state): the stored nodes, the attached ones where the bones are
             A = self._model.attached
             x, vel = stored.x.copy(), stored.v.copy()
             x[A], vel[A] = x_att, v_att
             state = MembraneState(x, vel)
-        loads = membrane_loads(self._model, state, R_WS, p_WS, np.zeros(self._S))
+        loads = membrane_loads(self._model, state, R_WS, p_WS, np.zeros(self._S), w_WS=w_WS, v_WSo=v_WSo)
         value.set_value((state, R_WS, p_WS, loads, (R, p, w, v0)))
 
     def _calc_basis(self, context, value) -> None:

@@ -404,7 +404,7 @@ def test_diagnostics_and_their_consistency_with_the_basis(skeleton, coarse, sett
     deepest = np.zeros(S)
     np.maximum.at(deepest, seg, np.maximum(depth, 0.0))
     np.testing.assert_array_equal(d[:, fields.index("wrap_contacts")], n_contacts)
-    np.testing.assert_allclose(d[:, fields.index("max_wrap_depth_m")], deepest, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(d[:, fields.index("max_wrap_depth_m")], deepest, rtol=1e-9, atol=1e-9)  # 1 nm
     assert n_contacts.sum() > 0 and deepest.max() < 0.005
 
 

@@ -327,3 +327,62 @@ def test_node_entering_a_cylinder_past_its_end_stays_finite():
     d1, _ = penetration(new.x[model.pair_node], model.pair_surface, surf, R, p)
     # without contact they would end 4 mm past the end cap, r/2 = 10 mm deep (the strip lies at y = r/2)
     assert np.isfinite(d1).any() and d1[np.isfinite(d1)].max() < 0.008
+
+
+def _dissipative_strip(tau):
+    surf = WrapSet.from_surfaces([WrapSurface("cylinder", (0.04, 0.05), "drum")])
+    R, p = np.eye(3)[None], np.zeros((1, 3))
+    mesh = loft_segment([[-0.1, 0.03, -0.005], [-0.1, 0.03, 0.005]], [[0.1, 0.03, -0.005], [0.1, 0.03, 0.005]],
+                        3, 16, surfaces=surf, surface_ids=[0], R_WS=R, p_WS=p)
+    model = build_model([SegmentSpec("strip", mesh, thickness=THICK, wrap_surfaces=(0,))], surf,
+                        contact_dissipation_time=tau)
+    return model, R, p
+
+
+@pytest.mark.parametrize("tau", [0.0, 1e-3])
+def test_contact_dissipation_returns_a_penetration_without_a_kick(tau):
+    # Nodes of the settled strip pushed 1 mm into the drum, at rest. The stiff implicit penalty removes the
+    # penetration within the step: elastically that is an outward velocity d / h = 1 m/s (the node
+    # leaves the surface, the contact chatter of README); with the dissipation the exit velocity is
+    # d / (h + tau), and the rest of the approach decays by h / (h + tau) per step.
+    model, R, p = _dissipative_strip(tau)
+    a = np.array([0.5])
+    st, _ = settle(model, rest_state(model), R, p, a, v_tol=1e-10)
+    depth = penetration(st.x[model.pair_node], model.pair_surface, model.surfaces, R, p)[0]
+    touching = model.pair_node[depth > 0]
+    n = st.x[touching] * [1, 1, 0]
+    n /= np.linalg.norm(n, axis=1)[:, None]  # outward drum normals
+    x = st.x.copy()
+    x[touching] -= 1e-3 * n
+    st = MembraneState(x, np.zeros_like(st.v))
+    xa = st.x[model.attached]
+    exit_speed = []
+    for _ in range(3):
+        st = step(model, st, xa, 0 * xa, R, p, a)
+        exit_speed.append(float((st.v[touching] * n).sum(axis=1).max()))
+    h = 1e-3
+    assert exit_speed[0] == pytest.approx(1e-3 / (h + tau), rel=0.05)
+    if tau > 0:
+        assert exit_speed[1] == pytest.approx(exit_speed[0] * h / (h + tau), rel=0.1)
+
+
+def test_contact_dissipation_acts_on_the_velocity_relative_to_the_surface():
+    # Strip and drum translating together at 0.3 m/s (the drum's velocity given): no drag, the forces are the
+    # static ones. Without the drum's velocity the same motion is dragged by the contacts' dissipation.
+    model, R, p = _dissipative_strip(1e-3)
+    a = np.array([0.8])
+    st0, _ = settle(model, rest_state(model), R, p, a, v_tol=1e-10)
+    static = membrane_loads(model, st0, R, p, a).attached_force(a)
+    u = np.array([0.0, -0.3, 0.0])  # along the drum's normal at its top: dissipation would resist it
+    errors = {}
+    for given in (True, False):
+        st = MembraneState(st0.x, np.broadcast_to(u, st0.v.shape).copy())
+        xa0 = st.x[model.attached].copy()
+        w_S, v_S = (np.zeros((1, 3)), u[None]) if given else (None, None)
+        for k in range(1, 51):
+            t = k * 1e-3
+            st = step(model, st, xa0 + u * t, np.broadcast_to(u, xa0.shape).copy(), R, p + u * t, a,
+                      w_WS=w_S, v_WSo=v_S)
+        moving = membrane_loads(model, st, R, p + u * 0.05, a, w_WS=w_S, v_WSo=v_S)
+        errors[given] = np.abs(moving.attached_force(a) - static).max() / np.abs(static).max()
+    assert errors[True] < 1e-3 and errors[False] > 10 * errors[True]
