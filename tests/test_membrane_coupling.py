@@ -307,3 +307,30 @@ def test_a_mesh_refined_along_the_fibres_stays_quiet_only_with_the_implicit_coup
         ringing[coupled] = np.abs(np.diff(v, 2, axis=0)[len(v) // 2:]).max()
     assert ringing[True] < 0.3, ringing
     assert ringing[False] > 4 * ringing[True], ringing
+
+
+@pytest.mark.parametrize("tau", [0.0, 1e-3])
+def test_contact_lines_carry_the_penalty_and_its_dissipation(tau):
+    # A strip draped over a drum on body 3: the unlumped contact lines are k (1 + tau/h) n n^T per contact,
+    # the dissipation k tau n.(v - v_S) acting on the bone's velocity change like a stiffness k tau / h.
+    from shoulder_drake.membrane_step import settle
+    from shoulder_drake.wrap_surfaces import WrapSurface, depth_normal
+
+    surf = WrapSet.from_surfaces([WrapSurface("cylinder", (0.04, 0.05), "drum")])
+    R, p = np.eye(3)[None], np.zeros((1, 3))
+    mesh = loft_segment([[-0.1, 0.03, -0.005], [-0.1, 0.03, 0.005]], [[0.1, 0.03, -0.005], [0.1, 0.03, 0.005]],
+                        3, 16, surfaces=surf, surface_ids=[0], R_WS=R, p_WS=p)
+    model = build_model([SegmentSpec("strip", mesh, thickness=0.01, wrap_surfaces=(0,))], surf,
+                        contact_dissipation_time=tau)
+    a = np.array([0.5])
+    st, _ = settle(model, rest_state(model), R, p, a, v_tol=1e-10)
+    body = np.where(model.attached_end == 0, 1, 2)
+    lines = CouplingModel(model, body, np.array([3]), lump=False, min_line_mass=0.0).lines(
+        st.x, st.v, a, H, surfaces=(R, p))
+    on_drum = lines.body == 3
+    K = np.einsum("l,li,lj->ij", lines.stiffness[on_drum], lines.e_W[on_drum], lines.e_W[on_drum])
+    depth, n = depth_normal(st.x[model.pair_node], model.pair_surface, model.surfaces, R, p)
+    c = depth > 0
+    assert c.sum() > 3
+    expected = np.einsum("p,pi,pj->ij", model.pair_k[c] * (1 + tau / H), n[c], n[c])
+    np.testing.assert_allclose(K, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
