@@ -19,7 +19,8 @@ so a node riding on a moving bone keeps its contact and a fast node is caught be
 tunnels (within the step the linear model may pull a leaving node back a little: it damps
 contact bounces). With a ``contact_dissipation_time`` tau the penalty is k (d - tau v_n) n, v_n the
 normal velocity relative to the surface, implicit as well (h k tau n n^T in the matrix): a penetration d
-then leaves at d / (h + tau) instead of d / h, so a node does not jump off its surface. A node at rest that the step itself pulls into a surface (an activation
+then leaves at d / (h + tau) instead of d / h, so a node does not jump off its surface. A node at
+rest that the step itself pulls into a surface (an activation
 onset) is not predicted; if such a node would end deeper than ``recheck_depth`` (0.5 mm), the
 step is solved once more with it in the contact set (measured: a 3.3 mm onset overshoot
 becomes 0.8 mm, the penalty's own working depth there being ~1 mm). This is the standard
@@ -599,7 +600,6 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         on = np.isfinite(d1) & ((d1 > 0.0) | (d_pred > 0.0)) & has_normal
         fp = np.where(on, model.pair_k * d_pred, 0.0)[:, None] * nrm
         tau = model.contact_dissipation_time
-        vs = None
         if tau > 0:  # - k tau n.(v_new - v_S) n, implicit: its h k tau n n^T joins the penalty's h^2 k n n^T
             vs = _surface_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
             vn_rel = np.where(has_normal, (nrm * (v[model.pair_node] - vs)).sum(axis=1), 0.0)
