@@ -25,7 +25,7 @@ from pathlib import Path
 from .figures import native_scenarios, plot_reverse, plot_rom, plot_scapular_rotation, plot_tears, reverse_scenarios
 from .rom import DEFAULT_TOLERANCE_DEG
 from .study_io import load_study
-from .tables import JRF_DIFFERENCE_FILE, rom_table, write_tables
+from .tables import rom_table, write_tables
 
 __all__ = ["FIGURES_DIR", "FIGURE_FILES", "make_report"]
 
@@ -67,6 +67,4 @@ def make_report(
     for key, name in FIGURE_FILES.items():  # a figure of an earlier report into this folder must not stay
         if key not in written:
             (figures / name).unlink(missing_ok=True)
-    if "jrf_difference" not in written:
-        (out / JRF_DIFFERENCE_FILE).unlink(missing_ok=True)
     return written

@@ -190,7 +190,8 @@ def write_tables(
     *,
     tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
 ) -> dict[str, Path]:
-    """Write ``rom.csv`` and (if ``intact`` is present) ``jrf_difference.csv`` atomically.
+    """Write ``rom.csv`` and (if ``intact`` is present) ``jrf_difference.csv`` atomically; without
+    ``intact`` an earlier ``jrf_difference.csv`` in ``out_dir`` is removed.
 
     Args:
         study: the loaded study.
@@ -204,4 +205,6 @@ def write_tables(
     written = {"rom": write_csv_atomic(rom_table(study, tolerance_deg=tolerance_deg), out / ROM_FILE)}
     if REFERENCE_SCENARIO in study:
         written["jrf_difference"] = write_csv_atomic(jrf_difference_table(study), out / JRF_DIFFERENCE_FILE)
+    else:  # an earlier study's table must not pass for this one's
+        (out / JRF_DIFFERENCE_FILE).unlink(missing_ok=True)
     return written

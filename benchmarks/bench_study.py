@@ -63,12 +63,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     study = args.study
     if args.out is not None:
-        from shoulder_drake.scenario import study_scenarios
+        from shoulder_drake.scenario import parse_resolution, study_scenarios
         from shoulder_drake.study import run_study
 
-        res = args.resolution
-        resolution = res if res in ("default", "test") else tuple(int(v) for v in res.split("x"))
-        run_study(study_scenarios(resolution=resolution), args.out, workers=args.workers)
+        run_study(study_scenarios(resolution=parse_resolution(args.resolution)), args.out, workers=args.workers)
         study = args.out
     print(report(study))
     return 0

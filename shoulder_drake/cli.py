@@ -57,10 +57,11 @@ def model_info(args: argparse.Namespace) -> int:
 
 
 def _scenario_settings(args: argparse.Namespace) -> dict:
+    from .scenario import parse_resolution
+
     settings = {}
     if getattr(args, "resolution", None):
-        settings["resolution"] = args.resolution if args.resolution in ("default", "test") else tuple(
-            int(n) for n in args.resolution.split("x"))
+        settings["resolution"] = parse_resolution(args.resolution)
     for key in ("peak_flexion_deg", "raise_duration", "hold_before"):
         if getattr(args, key, None) is not None:
             settings[key] = getattr(args, key)

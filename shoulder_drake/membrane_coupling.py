@@ -242,17 +242,35 @@ def _eigen_lines(K: NDArray, h: float, min_line_mass: float):
     return block, V[block, :, which], w[block, which]
 
 
+def _group_blocks(group: NDArray, G: int, blocks: NDArray) -> NDArray:
+    """(G, 3, 3) sums of the (n, 3, 3) blocks per group."""
+    return np.bincount(np.repeat(9 * group, 9) + np.tile(np.arange(9), len(group)), blocks.reshape(-1),
+                       minlength=9 * G).reshape(G, 3, 3)
+
+
+def _group_weights(group: NDArray, G: int, blocks: NDArray) -> NDArray:
+    """Each point's weight in its group's centroid: the trace of its (PSD part of the) block, or 1 in a
+    group whose blocks are all zero (the plain mean)."""
+    w = np.maximum(np.trace(blocks, axis1=1, axis2=2), 0.0)
+    empty = np.bincount(group, w, minlength=G) <= 0.0
+    return np.where(empty[group], 1.0, w)
+
+
+def _group_means(group: NDArray, G: int, w: NDArray, *arrays: NDArray) -> list[NDArray]:
+    """(G, 3) weighted means per group of each (n, 3) array."""
+    wsum = np.bincount(group, w, minlength=G)
+    return [np.stack([np.bincount(group, w * q[:, k], minlength=G) for k in range(3)], axis=1) / wsum[:, None]
+            for q in arrays]
+
+
 def _halves(group: NDArray, G: int, points: NDArray, blocks: NDArray):
     """Split each group of points in two across its stiffness-weighted centroid, along the group's
     principal axis (its longest spread), so a lumped patch keeps a rotational stiffness about its centre.
 
     Returns (first index of each new group, new group of each point)."""
-    w = np.maximum(np.trace(blocks, axis1=1, axis2=2), 0.0) + 1e-300
-    wsum = np.bincount(group, w, minlength=G)
-    c = np.stack([np.bincount(group, w * points[:, k], minlength=G) for k in range(3)], axis=1) / wsum[:, None]
-    d = points - c[group]
-    C = np.bincount(np.repeat(9 * group, 9) + np.tile(np.arange(9), len(group)),
-                    (w[:, None, None] * d[:, :, None] * d[:, None, :]).reshape(-1), minlength=9 * G).reshape(G, 3, 3)
+    w = _group_weights(group, G, blocks)
+    d = points - _group_means(group, G, w, points)[0][group]
+    C = _group_blocks(group, G, w[:, None, None] * d[:, :, None] * d[:, None, :])
     axis = np.linalg.eigh(C)[1][:, :, -1]
     side = np.einsum("nk,nk->n", d, axis[group]) > 0.0
     _, first, new = np.unique(2 * group + side, return_index=True, return_inverse=True)
@@ -264,15 +282,8 @@ def _lump(group: NDArray, G: int, points: NDArray, velocities: NDArray, blocks: 
     centroid, with that centroid's velocity (exact for points of one rigid body).
 
     Returns (centroids (G, 3), velocities (G, 3), blocks (G, 3, 3))."""
-    K = np.bincount(np.repeat(9 * group, 9) + np.tile(np.arange(9), len(group)), blocks.reshape(-1),
-                    minlength=9 * G).reshape(G, 3, 3)
-    w = np.maximum(np.trace(blocks, axis1=1, axis2=2), 0.0)
-    empty = np.bincount(group, w, minlength=G) <= 0.0  # all-zero groups: the plain mean
-    w = np.where(empty[group], 1.0, w)
-    wsum = np.bincount(group, w, minlength=G)
-    mean = [np.stack([np.bincount(group, w * q[:, k], minlength=G) for k in range(3)], axis=1) / wsum[:, None]
-            for q in (points, velocities)]
-    return mean[0], mean[1], K
+    centroid, velocity = _group_means(group, G, _group_weights(group, G, blocks), points, velocities)
+    return centroid, velocity, _group_blocks(group, G, blocks)
 
 
 def coupling_lines(model: MembraneModel, x: ArrayLike, v: ArrayLike, activation: ArrayLike, h: float,

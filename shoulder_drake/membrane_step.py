@@ -103,7 +103,7 @@ from shoulder_drake.membrane_fem import (
     fibre_stretch, line_stretch, make_elements, subset_elements,
 )
 from shoulder_drake.membrane_mesh import SegmentMesh
-from shoulder_drake.muscle_basis import cross3
+from shoulder_drake.muscle_basis import cross3, wrap_reaction_shares
 from shoulder_drake.wrap_surfaces import WRAP_STIFFNESS, WrapSet, depth_normal
 
 #: Muscle density [kg/m^3] (DESIGN §4; Mendez & Keys 1960, 1060 kg/m^3).
@@ -601,7 +601,7 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         fp = np.where(on, model.pair_k * d_pred, 0.0)[:, None] * nrm
         tau = model.contact_dissipation_time
         if tau > 0:  # - k tau n.(v_new - v_S) n, implicit: its h k tau n n^T joins the penalty's h^2 k n n^T
-            vs = _surface_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
+            vs = surface_point_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
             vn_rel = np.where(has_normal, (nrm * (v[model.pair_node] - vs)).sum(axis=1), 0.0)
             fp -= np.where(on, model.pair_k * tau * vn_rel, 0.0)[:, None] * nrm
         fw = np.bincount(band.pair_dof, weights=fp.ravel(), minlength=3 * model.n_nodes).reshape(-1, 3)
@@ -630,7 +630,7 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
     return MembraneState(x=x_new, v=v_new)
 
 
-def _surface_velocity(points: NDArray, surface: NDArray, p_WS: NDArray, w_WS, v_WSo) -> NDArray:
+def surface_point_velocity(points: NDArray, surface: NDArray, p_WS: NDArray, w_WS, v_WSo) -> NDArray:
     """(n, 3) velocity of the surface-fixed points at ``points`` on surfaces ``surface`` (zero without
     the surfaces' velocities)."""
     if w_WS is None or v_WSo is None:
@@ -667,7 +667,7 @@ def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray,
     f_new = k * d_eff
     if tau > 0:  # the same dissipation as the step's own pairs, about the start velocity
         nodes_new = model.pair_node[new]
-        vs = _surface_velocity(x[nodes_new], model.pair_surface[new], p, w_WS, v_WSo)
+        vs = surface_point_velocity(x[nodes_new], model.pair_surface[new], p, w_WS, v_WSo)
         f_new = f_new - k * tau * (n_new * (v[nodes_new] - vs)).sum(axis=1)
     b2 = b.reshape(-1, 3).copy()
     np.add.at(b2, pos[model.pair_node[new]], (h * f_new)[:, None] * n_new)
@@ -819,7 +819,7 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         fn = model.pair_k[on] * depth[on]
         if model.contact_dissipation_time > 0 and on.any():
             nodes = model.pair_node[on]
-            vs = _surface_velocity(state.x[nodes], model.pair_surface[on], p, w_WS, v_WSo)
+            vs = surface_point_velocity(state.x[nodes], model.pair_surface[on], p, w_WS, v_WSo)
             vn_rel = (nrm[on] * (state.v[nodes] - vs)).sum(axis=1)
             fn = np.maximum(fn - model.pair_k[on] * model.contact_dissipation_time * vn_rel, 0.0)
         cf = -fn[:, None] * nrm[on]  # reaction on the surface
@@ -838,6 +838,25 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         attached_point=state.x[A].copy(), attached_passive=f_pas, attached_active=f_act,
         attached_damping=damp, contact_node=cn, contact_surface=cs, contact_pair=np.flatnonzero(on), contact_point=cp,
         contact_force=cf, surface_force=sf, surface_moment=sm)
+
+
+def wrap_reaction_split(model: MembraneModel, loads: MembraneLoads, activation: ArrayLike
+                        ) -> tuple[NDArray, NDArray, NDArray]:
+    """Each wrap contact's segment and the shares of its reaction in the passive basis and per unit
+    activation, split like the segment's tension (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`,
+    from the attached-node forces and the resultant of the segment's reactions in ``loads``).
+
+    Returns:
+        (segment (C,), share_passive (C,), share_active (C,)) per contact of ``loads``.
+    """
+    S = model.n_segments
+    seg = model.node_segment[loads.contact_node]
+    t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
+    t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
+    resultant = np.linalg.norm(np.stack([np.bincount(seg, loads.contact_force[:, k], minlength=S)
+                                         for k in range(3)], axis=1), axis=1)
+    share_pas, share_act = wrap_reaction_shares(t_pas, t_act, np.asarray(activation, dtype=float), resultant)
+    return seg, share_pas[seg], share_act[seg]
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,23 @@ RESOLUTIONS = {"default": (6, 6), "test": (3, 5)}
 _NAME = re.compile(r"[A-Za-z0-9_+\-][A-Za-z0-9_+.\-]*")
 
 
+def parse_resolution(text: str) -> str | tuple[int, int]:
+    """A mesh resolution from the command line: a name of :data:`RESOLUTIONS` or "NxM" (nodes across x
+    along).
+
+    >>> parse_resolution("9x17"), parse_resolution("test")
+    ((9, 17), 'test')
+    """
+    if text in RESOLUTIONS:
+        return text
+    try:
+        across, along = (int(n) for n in text.lower().split("x"))
+    except ValueError:
+        raise ScenarioError(f"resolution {text!r}: expected one of {', '.join(RESOLUTIONS)} or NxM, e.g. 9x17"
+                            ) from None
+    return across, along
+
+
 class ScenarioError(ValueError):
     """A scenario is ill-defined; the message names the file and the field."""
 

@@ -48,10 +48,10 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from shoulder_drake.membrane_coupling import CouplingLines, CouplingModel
-from shoulder_drake.membrane_step import MembraneState, diagnostics, membrane_loads, step
+from shoulder_drake.membrane_step import (MembraneState, diagnostics, membrane_loads, step, surface_point_velocity,
+                                         wrap_reaction_split)
 from shoulder_drake.muscle_assembly import MuscleAssembly
-from shoulder_drake.muscle_basis import (ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial,
-                                         wrap_reaction_shares)
+from shoulder_drake.muscle_basis import ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial
 
 #: Diagnostics per segment, in the order of the ``diagnostics`` output.
 DIAGNOSTIC_FIELDS = ("origin_force_N", "insertion_force_N", "mean_stretch", "max_stretch", "wrap_contacts",
@@ -177,7 +177,7 @@ class MembraneMuscles(LeafSystem):
     def current_state(self, context) -> tuple[MembraneState, np.ndarray, np.ndarray]:
         """The membranes now (attached nodes at the bones' current poses), and the wrap surfaces'
         orientations (S, 3, 3) and origins (S, 3) in the world."""
-        state, R, p, _, _ = self._now_cache.Eval(context)
+        state, R, p = self._now_cache.Eval(context)[:3]
         return state, R, p
 
     # --------------------------------------------------------------- per step
@@ -219,10 +219,10 @@ class MembraneMuscles(LeafSystem):
             x[A], vel[A] = x_att, v_att
             state = MembraneState(x, vel)
         loads = membrane_loads(self._model, state, R_WS, p_WS, np.zeros(self._S), w_WS=w_WS, v_WSo=v_WSo)
-        value.set_value((state, R_WS, p_WS, loads, (R, p, w, v0)))
+        value.set_value((state, R_WS, p_WS, loads, (R, p, w, v0), (w_WS, v_WSo)))
 
     def _calc_basis(self, context, value) -> None:
-        state, R, p, loads, (_, origin, _, _) = self._now_cache.Eval(context)
+        state, R, p, loads, (_, origin, _, _), _ = self._now_cache.Eval(context)
         B, S = len(self._bodies), len(self._names)
         r_att = loads.attached_point - origin[self._att_col]
         passive = np.zeros((B, 6))
@@ -236,30 +236,20 @@ class MembraneMuscles(LeafSystem):
             if self._wrap_follows_tension:
                 # a segment's wrap reactions split like its tension T = T_pas + a T_act (the activations it
                 # was stepped with): unchanged at those activations, and following the tension otherwise
-                seg = self._model.node_segment[loads.contact_node]
-                t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
-                t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
                 a = self._stored(context)[6 * self._N: 6 * self._N + S]
-                resultant = np.linalg.norm(np.stack(
-                    [np.bincount(seg, loads.contact_force[:, k], minlength=S) for k in range(3)], axis=1), axis=1)
-                share_pas, share_act = wrap_reaction_shares(t_pas, t_act, a, resultant)
-                np.add.at(passive, cols, share_pas[seg][:, None] * F_c)
-                np.add.at(active, (seg, cols), share_act[seg][:, None] * F_c)
+                seg, share_pas, share_act = wrap_reaction_split(self._model, loads, a)
+                np.add.at(passive, cols, share_pas[:, None] * F_c)
+                np.add.at(active, (seg, cols), share_act[:, None] * F_c)
             else:
                 np.add.at(passive, cols, F_c)
         value.set_value(ActivationBasis(self._names, self._bodies, passive, active))
 
     def _calc_lines(self, context, value) -> None:
-        state, R_WS, p_WS, _, (R, p, w, v) = self._now_cache.Eval(context)
+        state, R_WS, p_WS, _, (R, p, _, _), (w_WS, v_WSo) = self._now_cache.Eval(context)
         a = self._stored(context)[6 * self._N: 6 * self._N + self._S]
-        surface_col = self._surf_col
-
-        def surface_velocity(s, pts):
-            c = surface_col[s]
-            return v[c] + cross3(w[c], pts - p[c])
-
-        lines = self._coupling.lines(state.x, state.v, a, self._h, surfaces=(R_WS, p_WS),
-                                     surface_velocity=surface_velocity)
+        lines = self._coupling.lines(
+            state.x, state.v, a, self._h, surfaces=(R_WS, p_WS),
+            surface_velocity=lambda s, pts: surface_point_velocity(pts, s, p_WS, w_WS, v_WSo))
         c = self._column_of[lines.body]
         p_BP = np.einsum("lji,lj->li", R[c], lines.p_WP - p[c])  # R_WB^T (p_WP - p_WBo)
         value.set_value(replace(lines, p_BP=p_BP))
@@ -269,7 +259,7 @@ class MembraneMuscles(LeafSystem):
         out.set_value(externally_applied_forces(self._basis_cache.Eval(context), a))
 
     def _calc_diagnostics(self, context, out) -> None:
-        state, R, p, loads, _ = self._now_cache.Eval(context)
+        state, R, p, loads = self._now_cache.Eval(context)[:4]
         a = np.clip(self._activations.Eval(context), 0.0, 1.0)
         d = diagnostics(self._model, state, R, p, a, loads=loads)
         table = np.column_stack([np.linalg.norm(d.origin_force, axis=1), np.linalg.norm(d.insertion_force, axis=1),

@@ -66,10 +66,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.membrane_step import diagnostics, membrane_loads, settle  # noqa: E402
-from shoulder_drake.muscle_basis import wrap_reaction_shares  # noqa: E402
+from shoulder_drake.membrane_step import diagnostics, membrane_loads, settle, wrap_reaction_split  # noqa: E402
 from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
-from shoulder_drake.scenario import Scenario  # noqa: E402
+from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
 
 def gh_axes(landmarks: dict[str, np.ndarray]) -> np.ndarray:
@@ -122,22 +121,15 @@ def settled_loads(sd, q, activation):
 
 def humerus_wrap_moments(sd, loads, activation: float, humerus: int, p_WGH: np.ndarray) -> np.ndarray:
     """(n_segments, 3) moment about GH (N m, world) per unit activation of each segment's reactions on the
-    humerus's wrap surfaces, split as the controller's basis splits them: a segment's reactions follow its
-    tension T = T_pas + a T_act, as far as the tension can carry them
-    (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`)."""
+    humerus's wrap surfaces, split as the controller's basis splits them
+    (:func:`shoulder_drake.membrane_step.wrap_reaction_split`)."""
     membranes = sd.muscles.membranes
     S = len(membranes.segment_names)
-    t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
-    t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
-    seg_all = membranes.node_segment[loads.contact_node]
-    resultant = np.linalg.norm(np.stack([np.bincount(seg_all, loads.contact_force[:, k], minlength=S)
-                                         for k in range(3)], axis=1), axis=1)
-    _, share = wrap_reaction_shares(t_pas, t_act, np.full(S, activation), resultant)
+    seg, _, share = wrap_reaction_split(membranes, loads, np.full(S, activation))
     on = np.asarray(sd.muscles.surface_body)[loads.contact_surface] == humerus
-    seg = membranes.node_segment[loads.contact_node[on]]
-    M = np.cross(loads.contact_point[on] - p_WGH, loads.contact_force[on]) * share[seg][:, None]
+    M = np.cross(loads.contact_point[on] - p_WGH, loads.contact_force[on]) * share[on][:, None]
     out = np.zeros((S, 3))
-    np.add.at(out, seg, M)
+    np.add.at(out, seg[on], M)
     return out
 
 
@@ -172,7 +164,7 @@ def main(argv=None) -> int:
                 for s in segments}
     fmax = {s["name"]: s["max_isometric_force"] for s in segments}
 
-    resolution = args.resolution if "x" not in args.resolution else tuple(int(n) for n in args.resolution.split("x"))
+    resolution = parse_resolution(args.resolution)
     sd = build_scenario_diagram(Scenario.from_name("intact", resolution=resolution))
     plant, membranes = sd.model.plant, sd.muscles.membranes
     crossing = [k for k, s in enumerate(sd.muscles.segments) if s.insertion_body == "humerus"]

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.scenario import Scenario  # noqa: E402
+from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     parser.add_argument("--start", type=float, required=True, help="first traced time (s)")
     parser.add_argument("--end", type=float, required=True, help="last traced time (s)")
     args = parser.parse_args(argv)
-    resolution = args.resolution if "x" not in args.resolution else tuple(int(n) for n in args.resolution.split("x"))
+    resolution = parse_resolution(args.resolution)
     sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=resolution))
     context = sd.create_initial_context()
     simulator = sd.create_simulator(context)
