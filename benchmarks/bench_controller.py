@@ -27,11 +27,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from shoulder_drake.diagram import build_scenario_diagram
-    from shoulder_drake.scenario import Scenario
+    from shoulder_drake.scenario import Scenario, parse_resolution
     from shoulder_drake.systems.inverse_dynamics_controller import ControllerSettings
 
-    res = args.resolution
-    resolution = res if res in ("default", "test") else tuple(int(v) for v in res.split("x"))
+    resolution = parse_resolution(args.resolution)
     print(f"machine: {os.cpu_count()} CPUs; mesh {res}; {args.repeats} repeats per state")
     for solver in ("clarabel", "osqp"):
         sd = build_scenario_diagram(Scenario.from_name("intact", resolution=resolution,

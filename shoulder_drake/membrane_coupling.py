@@ -175,7 +175,7 @@ class CouplingModel:
         positive eigen-directions. That keeps the translational stiffness of every patch exact and a
         rotational stiffness about its centre; since the correction acts on the velocity change over a
         step only, what lumping changes is an inertia of order h² K r² (r the patch size). It cuts the
-        lines from ~520 to ~190 at the default mesh (each costs the plant's solver time). One block per
+        lines from ~520 to ~190 at the 6 x 6 mesh (each costs the plant's solver time). One block per
         patch was not enough: at 6 x 17 with frozen activations the bones then rang at 0.6 rad/s per
         step, 0.1-0.16 with halves or without lumping (measured). Without ``lump``, every attached node
         gives up to three lines and every contact one.

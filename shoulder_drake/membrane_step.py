@@ -16,8 +16,12 @@ attached their new velocity) and v_c the carrier velocity (below). The wrap pena
 k d(x_new) n is linearised about the surfaces' poses at the END of the step: d_1 is the depth
 of x against them, d(x_new) ~ d_1 - h n.v_new; pairs enter if d_1 > 0 or d_1 - h n.v > 0,
 so a node riding on a moving bone keeps its contact and a fast node is caught before it
-tunnels (within the step the linear model may pull a leaving node back a little: it damps
-contact bounces). With a ``contact_dissipation_time`` tau the penalty is k (d - tau v_n) n, v_n the
+tunnels, or if the node touched the surface at the step's start (d_1 - h n.v_S > 0, v_S the
+surface's velocity there): a node pressed on a surface that recedes by more than its working
+depth within the step (force / k: a few um on fine meshes) keeps its contact and follows
+instead of falling in under its membrane's tension for a step (measured at 17 x 33: 0.4 m/s
+and kN of wrap reaction within 2 ms of the start). Within the step the linear model may pull
+a leaving node back a little: it damps contact bounces. With a ``contact_dissipation_time`` tau the penalty is k (d - tau v_n) n, v_n the
 normal velocity relative to the surface, implicit as well (h k tau n n^T in the matrix): a penetration d
 then leaves at d / (h + tau) instead of d / h, so a node does not jump off its surface. A node at
 rest that the step itself pulls into a surface (an activation
@@ -597,12 +601,17 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         nrm = np.where(has_normal[:, None], nrm, 0.0)
         vn = np.where(has_normal, vn, 0.0)
         d_pred = d1 - h * vn
-        on = np.isfinite(d1) & ((d1 > 0.0) | (d_pred > 0.0)) & has_normal
+        # the depth at the step's start, against the surfaces where they were then (d1 less the surface's
+        # normal advance h n.v_S): a node pressed on a surface that recedes by more than its working
+        # depth within the step (force / k, a few um on fine meshes) keeps its contact and follows
+        vs = surface_point_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
+        vs_n = np.where(has_normal, (nrm * vs).sum(axis=1), 0.0)
+        d_start = d1 - h * vs_n
+        on = np.isfinite(d1) & ((d1 > 0.0) | (d_pred > 0.0) | (d_start > 0.0)) & has_normal
         fp = np.where(on, model.pair_k * d_pred, 0.0)[:, None] * nrm
         tau = model.contact_dissipation_time
         if tau > 0:  # - k tau n.(v_new - v_S) n, implicit: its h k tau n n^T joins the penalty's h^2 k n n^T
-            vs = surface_point_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
-            vn_rel = np.where(has_normal, (nrm * (v[model.pair_node] - vs)).sum(axis=1), 0.0)
+            vn_rel = vn - vs_n
             fp -= np.where(on, model.pair_k * tau * vn_rel, 0.0)[:, None] * nrm
         fw = np.bincount(band.pair_dof, weights=fp.ravel(), minlength=3 * model.n_nodes).reshape(-1, 3)
         rhs_I += fw[I]

@@ -45,6 +45,13 @@ from .wrap_surfaces import WrapSet, WrapSurface as NumericWrapSurface
 #: Membrane thickness where no volume is known (m): DESIGN §2, the study's default.
 DESIGN_DEFAULT_THICKNESS = 0.01
 
+#: Default membrane mesh (nodes across the width, nodes from origin to insertion): the coarsest of the
+#: sequence 5 x 9, 9 x 17, 17 x 33 (element size halved each time) whose intact study run agrees with the
+#: next finer one (README, "mesh convergence", 2026-12-18): a stable joint over the whole tracked raise at
+#: both 9 x 17 and 17 x 33 (5 x 9 and 6 x 6: unstable over 39-79 and 18-80 deg), |JRF| within 7 %BW of
+#: 17 x 33 at 45-90 deg, ROM 128.4 against 129.9 deg. A numerical choice, made on the intact model only.
+DEFAULT_RESOLUTION = (9, 17)
+
 #: Options of the assembled membranes (shoulder_drake.membrane_step.build_model), with why:
 MEMBRANE_OPTIONS = {
     # Carrier-relative mass damping 200 1/s: a membrane under active tension sigma has transverse (string)
@@ -57,7 +64,7 @@ MEMBRANE_OPTIONS = {
     # Wrap penalty: the study's 1e5 N/m per node (DESIGN §2), not scaled with the membrane thickness. The
     # wrap reaction acts on the bone explicitly (membranes and plant step in parallel), stable while
     # h^2 sum(k) / m < 1 over the pairs in contact with one bone; the scapula (0.50 kg) carries up to ~10
-    # contacts at the default mesh, so 1e5 N/m each is at that limit already. Measured penetration of the
+    # contacts at the 6 x 6 mesh, so 1e5 N/m each is at that limit already. Measured penetration of the
     # reference-strength membranes at full activation: 0.5-1.6 mm (diagnostics' max wrap depth).
     "wrap_stiffness_scales_with_thickness": False,
     # Inelastic wrap contact, dissipation time 1 ms = the 1 ms step (numerical, like the penalty itself;
@@ -157,7 +164,7 @@ def mean_fibre_length(mesh: SegmentMesh) -> float:
 def assemble_muscles(
     model,
     *,
-    resolution: tuple[int, int] = (6, 6),
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
     exclude_muscles: tuple[str, ...] | list[str] = (),
     muscles_path=None,
     sigma_max: float = SIGMA_MAX,

@@ -22,14 +22,14 @@ from typing import Any
 
 from .analysis.study_io import REVERSE_SUFFIX, STUDY_SCENARIOS, TEAR_ABBREVIATIONS, parse_scenario_name
 from .model import DEFAULT_TIME_STEP, ReverseImplant
+from .muscle_assembly import DEFAULT_RESOLUTION
 from .paths import read_toml
 from .systems.inverse_dynamics_controller import ControllerSettings
 
-#: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). "default" 6 x 6: the
-#: intact ROM is within 1.5 deg of the 5 x 9 and 9 x 17 meshes (README, mesh convergence) at a quarter of
-#: the 9 x 17 wall time; "test" 3 x 5: the coarsest mesh that keeps every segment's wraps (for tests).
-#: (Before the implicit membrane-bone coupling, 7 or more nodes along diverged at the 1 ms step.)
-RESOLUTIONS = {"default": (6, 6), "test": (3, 5)}
+#: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). "default":
+#: :data:`shoulder_drake.muscle_assembly.DEFAULT_RESOLUTION` (9 x 17, chosen by mesh convergence there);
+#: "test" 3 x 5: the coarsest mesh that keeps every segment's wraps (for tests).
+RESOLUTIONS = {"default": DEFAULT_RESOLUTION, "test": (3, 5)}
 
 
 #: A scenario name is the name of its output folder.

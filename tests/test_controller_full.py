@@ -70,9 +70,9 @@ def test_stability_constraint_keeps_the_predicted_jrf_in_the_glenoid():
 def test_reverse_implant_holds_its_rest_posture():
     """Regression: with the last step's contact force taken as known (its SAP dissipation counted twice),
     the QP pressed the scapula into the thorax and ``intact+rev`` lost the arm within 0.2 s at the default
-    mesh (EL 189 mm off, summed activation 15, |JRF| 6.5 kN, measured). The default mesh is needed: the
-    coarse test mesh did not show it."""
-    scenario = Scenario.from_name("intact+rev", resolution="default")
+    mesh of the time, 6 x 6 (EL 189 mm off, summed activation 15, |JRF| 6.5 kN, measured). That mesh is
+    needed: the coarse test mesh did not show it."""
+    scenario = Scenario.from_name("intact+rev", resolution=(6, 6))
     sd, context, error, logs = run(scenario, end=0.2)
     assert error is None, error
     names = list(sd.landmark_names)

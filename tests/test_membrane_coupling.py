@@ -286,11 +286,13 @@ def _run_frozen(scenario, motion, steps: int) -> np.ndarray:
     return np.array(v)
 
 
-def test_a_mesh_refined_along_the_fibres_stays_quiet_only_with_the_implicit_coupling():
+def test_a_mesh_refined_along_the_fibres_stays_quiet():
     """6 x 17 nodes per segment (short, stiff elements at the attachments), activations frozen, 40 ms
-    from rest. Explicit over the plant's step, the membranes ring the bones at the step's frequency
-    (measured: the joint velocities' second difference 1.1 rad/s over the last 20 ms); with the coupling
-    far less (measured 0.15 rad/s)."""
+    from rest, with the implicit coupling: the joint velocities' second difference over the last 20 ms
+    stays small (measured 0.010 rad/s). It was 0.15 rad/s (and 1.1 rad/s with the explicit coupling)
+    while wrap contacts could drop out of a step's contact set (test_membrane_step.py,
+    ``test_a_pressed_node_follows_a_receding_surface``); with that fixed the explicit coupling measured
+    0.016 rad/s here too, so the difference between the two couplings is no longer tested at this mesh."""
     from shoulder_drake.diagram import prepare_motion
     from shoulder_drake.model import build_model
     from shoulder_drake.scenario import Scenario
@@ -300,13 +302,10 @@ def test_a_mesh_refined_along_the_fibres_stays_quiet_only_with_the_implicit_coup
     scenario = Scenario.from_name("intact", resolution=(6, 17), controller=frozen, raise_duration=0.3,
                                   peak_flexion_deg=25.0, hold_before=0.05)
     motion = prepare_motion(build_model(DiagramBuilder(), scenario), scenario)
-    ringing = {}
-    for coupled in (True, False):
-        v = _run_frozen(scenario.replace(implicit_coupling=coupled), motion, 40)
-        assert len(v) == 40 and np.all(np.isfinite(v))
-        ringing[coupled] = np.abs(np.diff(v, 2, axis=0)[len(v) // 2:]).max()
-    assert ringing[True] < 0.3, ringing
-    assert ringing[False] > 4 * ringing[True], ringing
+    v = _run_frozen(scenario.replace(implicit_coupling=True), motion, 40)
+    assert len(v) == 40 and np.all(np.isfinite(v))
+    ringing = np.abs(np.diff(v, 2, axis=0)[len(v) // 2:]).max()
+    assert ringing < 0.05, ringing
 
 
 @pytest.mark.parametrize("tau", [0.0, 1e-3])

@@ -386,3 +386,29 @@ def test_contact_dissipation_acts_on_the_velocity_relative_to_the_surface():
         moving = membrane_loads(model, st, R, p + u * 0.05, a, w_WS=w_S, v_WSo=v_S)
         errors[given] = np.abs(moving.attached_force(a) - static).max() / np.abs(static).max()
     assert errors[True] < 1e-3 and errors[False] > 10 * errors[True]
+
+
+@pytest.mark.parametrize("n_along", [31, 61])
+def test_a_pressed_node_follows_a_receding_surface(n_along):
+    # A strip settled on a drum presses its nodes in by their working depth, force / k (0.01-0.02 mm here).
+    # The drum then recedes at 3 cm/s, by more than that depth within each 1 ms step. The nodes must follow
+    # it at its speed. When the contact set was decided on the depth at the step's end alone, they left it
+    # for the step and fell into the drum under the strip's tension (measured before the fix: 0.10 m/s on
+    # the 31-node strip; in the study's 17 x 33 mesh 0.4 m/s and kN of wrap reaction within 2 ms).
+    surf = WrapSet.from_surfaces([WrapSurface("cylinder", (0.04, 0.05), "drum")])
+    R, p = np.eye(3)[None], np.zeros((1, 3))
+    mesh = loft_segment([[-0.1, 0.03, -0.005], [-0.1, 0.03, 0.005]], [[0.1, 0.03, -0.005], [0.1, 0.03, 0.005]],
+                        3, n_along, surfaces=surf, surface_ids=[0], R_WS=R, p_WS=p)
+    model = build_model([SegmentSpec("strip", mesh, thickness=THICK, wrap_surfaces=(0,))], surf)
+    a = np.array([0.5])
+    st, _ = settle(model, rest_state(model), R, p, a, v_tol=1e-10)
+    settled_depth = penetration(st.x[model.pair_node], model.pair_surface, surf, R, p)[0].max()
+    assert 0.0 < settled_depth < 0.029e-3  # less than the drum's advance per step
+    u = np.array([0.0, -0.03, 0.0])
+    xa = st.x[model.attached]
+    for k in range(1, 4):
+        p_k = p + u * k * 1e-3
+        st = step(model, st, xa, 0 * xa, R, p_k, a, w_WS=np.zeros((1, 3)), v_WSo=u[None])
+        depth = penetration(st.x[model.pair_node], model.pair_surface, surf, R, p_k)[0].max()
+        assert np.abs(st.v).max() < 1.2 * np.linalg.norm(u)
+        assert depth < 1.5 * settled_depth

@@ -16,7 +16,7 @@ Usage::
 
     python tools/hold_capacity.py [--scenario ssp-ssc] [--time 0.0] [--resolution default]
 
-Measured (2026-12-12, default model and mesh, initial state):
+Measured (2026-12-12, default model, 6 x 6 mesh (the default then), initial state):
 
 =============  =====================  ==============================  ==========================
 scenario       humerus (GH, EM, EL)   girdle (AC, AA, TS, AI, PC)     all

@@ -27,7 +27,7 @@ Usage (needs ../shared/reference for the Seth lines)::
 
     python tools/muscle_moment_arms.py [--elevations 17.5 60 100 125 145] [--activation 0.2]
 
-Measured (2026-12-12, default model and mesh, probe 0.2), elevation moment arm in mm, membrane / Seth:
+Measured (2026-12-12, default model, 6 x 6 mesh (the default then), probe 0.2), elevation moment arm in mm, membrane / Seth:
 
 =====================  =========  =========  =========  =========
 segment                rest 17.5°    60°        100°       125°
