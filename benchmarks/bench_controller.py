@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     from shoulder_drake.systems.inverse_dynamics_controller import ControllerSettings
 
     resolution = parse_resolution(args.resolution)
-    print(f"machine: {os.cpu_count()} CPUs; mesh {res}; {args.repeats} repeats per state")
+    print(f"machine: {os.cpu_count()} CPUs; mesh {args.resolution}; {args.repeats} repeats per state")
     for solver in ("clarabel", "osqp"):
         sd = build_scenario_diagram(Scenario.from_name("intact", resolution=resolution,
                                                        controller=ControllerSettings(solver=solver)))
