@@ -1,9 +1,10 @@
 """Compare logged runs of one scenario, e.g. at several membrane meshes (a mesh-convergence study).
 
 Each run is a ``timeseries.csv`` table (:mod:`shoulder_drake.analysis.study_io`). The comparison bins the
-|JRF| by achieved flexion over the raising phase, and sets each run against a reference run (usually the
-finest mesh): the mean and largest |JRF| difference over flexion bands, the ROM, the unstable flexion
-ranges and the summed activation at the start (a start-up transient shows there).
+|JRF| by achieved flexion over the tracked raise (:func:`~shoulder_drake.analysis.tables.flexion_curve`,
+as the study's figures do), and sets each run against a reference run (usually the finest mesh): the mean
+and largest |JRF| difference over flexion bands, the ROM, the unstable flexion ranges and the summed
+activation at the start (a start-up transient shows there).
 
 >>> from shoulder_drake.analysis.synthetic import synthetic_timeseries
 >>> runs = {"coarse": synthetic_timeseries(jrf_scale=1.1), "fine": synthetic_timeseries()}
@@ -25,23 +26,18 @@ import numpy as np
 import pandas as pd
 
 from .figures import unstable_ranges
-from .rom import raising_phase_end, rom_from_timeseries
+from .rom import rom_from_timeseries
+from .tables import flexion_curve
 
 #: Default flexion bin centres (deg) and half-width (deg) of the binned |JRF|.
 DEFAULT_CENTRES_DEG = tuple(float(c) for c in range(20, 135, 5))
 DEFAULT_HALF_WIDTH_DEG = 2.5
 
 
-def _raising(ts: pd.DataFrame) -> pd.DataFrame:
-    """The samples of the raising phase (start to the first sample at the target's maximum)."""
-    end = raising_phase_end(ts["target_flexion_deg"].to_numpy())
-    return ts.iloc[:end]
-
-
 def jrf_by_flexion(runs: Mapping[str, pd.DataFrame], *, centres_deg: Sequence[float] = DEFAULT_CENTRES_DEG,
                    half_width_deg: float = DEFAULT_HALF_WIDTH_DEG) -> pd.DataFrame:
-    """Mean |JRF| (%BW) of each run's raising-phase samples within ``half_width_deg`` of each flexion
-    centre (deg); NaN where a run has no sample there.
+    """Mean |JRF| (%BW) of each run's tracked-raise samples (:func:`flexion_curve`) within
+    ``half_width_deg`` of each flexion centre (deg); NaN where a run has no sample there.
 
     Returns:
         DataFrame, index the centres (deg), one column per run.
@@ -49,8 +45,7 @@ def jrf_by_flexion(runs: Mapping[str, pd.DataFrame], *, centres_deg: Sequence[fl
     centres = np.asarray(centres_deg, dtype=float)
     out = {}
     for name, ts in runs.items():
-        r = _raising(ts)
-        f, jrf = r["flexion_deg"].to_numpy(), r["jrf_bw_pct"].to_numpy()
+        f, jrf = flexion_curve(ts, "jrf_bw_pct")
         near = np.abs(f[None, :] - centres[:, None]) <= half_width_deg  # (centres, samples)
         counts = near.sum(axis=1)
         sums = np.where(near, jrf[None, :], 0.0).sum(axis=1)
@@ -89,15 +84,12 @@ def jrf_differences(table: pd.DataFrame, *, reference: str,
 
 def run_summary(runs: Mapping[str, pd.DataFrame], *, start_window_s: float = 0.1) -> pd.DataFrame:
     """Per run: ROM (deg, :func:`~shoulder_drake.analysis.rom.rom_from_timeseries`), the unstable flexion
-    ranges of the raising phase (deg), and the largest summed activation in the first ``start_window_s``.
+    ranges of the tracked raise (deg, as in the study's figures), and the largest summed activation in the
+    first ``start_window_s`` (s).
     """
     rows = {}
     for name, ts in runs.items():
-        r = _raising(ts)
-        # unstable_ranges wants increasing flexion: the monotone envelope of the raise
-        flexion = np.maximum.accumulate(r["flexion_deg"].to_numpy())
-        keep = np.concatenate(([True], np.diff(flexion) > 0))
-        ranges = unstable_ranges(flexion[keep], r["stable"].to_numpy()[keep].astype(bool))
+        ranges = unstable_ranges(*flexion_curve(ts, "stable"))
         act = ts[[c for c in ts.columns if c.startswith("activation_")]].sum(axis=1)
         rows[name] = {
             "rom_deg": rom_from_timeseries(ts, source=name),

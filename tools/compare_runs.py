@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     pd.set_option("display.width", 200)
     print(run_summary(runs).round(2).to_string())
     table = jrf_by_flexion(runs)
-    print("\n|JRF| (%BW) by flexion (deg), raising phase:")
+    print("\n|JRF| (%BW) by flexion (deg), tracked raise:")
     print(table.round(0).to_string())
     if len(runs) > 1:
         print(f"\n|JRF| difference from {list(runs)[-1]} (%BW):")
