@@ -46,7 +46,8 @@ def main(argv=None) -> int:
     pc = plant.GetMyContextFromRoot(context)
     h = plant.time_step()
     previous = None
-    for t in np.arange(args.start + h, args.end + 0.5 * h, h):
+    # whole steps: a float range (start + k h) can fall just short of a step's time and skip it
+    for t in h * np.arange(round(args.start / h) + 1, round(args.end / h) + 1):
         simulator.AdvanceTo(t)
         a = np.array(sd.controller.GetOutputPort("activations").Eval(cc))
         basis = sd.membranes.GetOutputPort("muscle_basis").Eval(mc)
