@@ -21,11 +21,11 @@ surface's velocity there): a node pressed on a surface that recedes by more than
 depth within the step (force / k: a few um on fine meshes) keeps its contact and follows
 instead of falling in under its membrane's tension for a step (measured at 17 x 33: 0.4 m/s
 and kN of wrap reaction within 2 ms of the start). Within the step the linear model may pull
-a leaving node back a little: it damps contact bounces. With a ``contact_dissipation_time`` tau the penalty is k (d - tau v_n) n, v_n the
-normal velocity relative to the surface, implicit as well (h k tau n n^T in the matrix): a penetration d
-then leaves at d / (h + tau) instead of d / h, so a node does not jump off its surface. A node at
-rest that the step itself pulls into a surface (an activation
-onset) is not predicted; if such a node would end deeper than ``recheck_depth`` (0.5 mm), the
+a leaving node back a little: it damps contact bounces. With a ``contact_dissipation_time``
+tau the penalty is k (d - tau v_n) n, v_n the normal velocity relative to the surface,
+implicit as well (h k tau n n^T in the matrix): a penetration d then leaves at d / (h + tau)
+instead of d / h, so a node does not jump off its surface. A node at rest that the step
+itself pulls into a surface (an activation onset) is not predicted; if such a node would end deeper than ``recheck_depth`` (0.5 mm), the
 step is solved once more with it in the contact set (measured: a 3.3 mm onset overshoot
 becomes 0.8 mm, the penalty's own working depth there being ~1 mm). This is the standard
 linearly-implicit Euler step (Baraff & Witkin 1998) with Dirichlet attached nodes: forces at

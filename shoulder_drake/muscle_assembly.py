@@ -49,7 +49,8 @@ DESIGN_DEFAULT_THICKNESS = 0.01
 #: sequence 5 x 9, 9 x 17, 17 x 33 (element size halved each time) whose intact study run agrees with the
 #: next finer one (README, "mesh convergence", 2026-12-18): a stable joint over the whole tracked raise at
 #: both 9 x 17 and 17 x 33 (5 x 9 and 6 x 6: unstable over 38-80 and 18-81 deg), |JRF| within 6 %BW of
-#: 17 x 33 on average over 20-90 deg (16 at most), ROM 128.4 against 129.9 deg. A numerical choice, made on the intact model only.
+#: 17 x 33 on average over 20-90 deg (16 at most), ROM 128.4 against 129.9 deg. A numerical choice, made
+#: on the intact model only.
 DEFAULT_RESOLUTION = (9, 17)
 
 #: Options of the assembled membranes (shoulder_drake.membrane_step.build_model), with why:

@@ -29,7 +29,8 @@ from shoulder_drake.analysis.study_io import load_timeseries  # noqa: E402
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("runs", nargs="+", help="LABEL=FOLDER (a scenario folder with timeseries.csv); last = reference")
+    parser.add_argument("runs", nargs="+",
+                        help="LABEL=FOLDER (a scenario folder with timeseries.csv); the last is the reference")
     args = parser.parse_args(argv)
     runs = {}
     for item in args.runs:
