@@ -26,6 +26,10 @@ ssp-ssc        EM 1.5 mm/s (lat 1.0)  as ssp                          as ssp
 =============  =====================  ==============================  ==========================
 
 (zero activation: 10-17 mm/s at every landmark.)
+
+At the 9 x 17 mesh (the default since 2026-12-18), humerus alone: ssp every muscle at 0.07-0.22, residual
+0; ssp-ssc latissimus 0.99, teres major 0.91, deltoid anterior 0.72, residual 0. All: EM 1.1 mm/s (ssp),
+3.4 mm/s (ssp-ssc).
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.scenario import Scenario  # noqa: E402
+from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
 GROUPS = {
     "humerus": ("GH", "EM", "EL"),
@@ -66,9 +70,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="ssp-ssc", help="a study scenario name")
     parser.add_argument("--time", type=float, default=0.0, help="simulate to this time first (s)")
-    parser.add_argument("--resolution", default="default")
+    parser.add_argument("--resolution", default="default", help="'default', 'test' or NxM (nodes across x along)")
     args = parser.parse_args(argv)
-    sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=args.resolution))
+    sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution)))
     context = sd.create_initial_context()
     if args.time > 0:
 
