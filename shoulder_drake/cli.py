@@ -144,6 +144,8 @@ def validate(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .trc import GAP_POLICIES
+
     parser = argparse.ArgumentParser(prog="shoulder-drake", description="Musculoskeletal shoulder simulator (Drake).")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -170,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("name", help="scenario name (a study name, or one in --scenario-file)")
     rn.add_argument("--out", required=True, help="output folder")
     rn.add_argument("--motion", default=None, help="motion-capture .trc file to track instead of the synthetic flexion")
-    rn.add_argument("--motion-gaps", dest="motion_gaps", choices=("raise", "interpolate", "keep"), default="raise",
+    rn.add_argument("--motion-gaps", dest="motion_gaps", choices=GAP_POLICIES, default="raise",
                     help="missing marker values in --motion: an error (default), interpolate interior gaps, keep")
     rn.add_argument("--scenario-file", default=None, help="TOML file of scenarios")
     scenario_options(rn)

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .membrane_fem import evaluate, line_stretch
-from .membrane_step import MembraneModel
+from .membrane_step import MembraneModel, contact_stiffness_factor
 from .wrap_surfaces import depth_normal
 
 #: Lines whose h² k is below this (kg) are left out: an added inertia of 1 mg against bones of 0.1-2 kg.
@@ -207,7 +207,7 @@ class CouplingModel:
             n = nrm[on]
             # the contacts' dissipation k tau n.(v - v_S) acts on the bone's velocity change like a stiffness
             # k tau / h (membrane_step.build_model's contact_dissipation_time)
-            Kc = (m.pair_k[on] * (1.0 + m.contact_dissipation_time / h))[:, None, None] * (n[:, :, None] * n[:, None, :])
+            Kc = (m.pair_k[on] * contact_stiffness_factor(m, h))[:, None, None] * (n[:, :, None] * n[:, None, :])
             key = s * m.n_segments + m.node_segment[m.pair_node[on]]
             _, first, group = np.unique(key, return_index=True, return_inverse=True)
             groups.append((self.surface_body[s], pts, vel, Kc, (first, group.ravel())))

@@ -25,8 +25,8 @@ a leaving node back a little: it damps contact bounces. With a ``contact_dissipa
 tau the penalty is k (d - tau v_n) n, v_n the normal velocity relative to the surface,
 implicit as well (h k tau n n^T in the matrix): a penetration d then leaves at d / (h + tau)
 instead of d / h, so a node does not jump off its surface. A node at rest that the step
-itself pulls into a surface (an activation onset) is not predicted; if such a node would end deeper than ``recheck_depth`` (0.5 mm), the
-step is solved once more with it in the contact set (measured: a 3.3 mm onset overshoot
+itself pulls into a surface (an activation onset) is not predicted; if such a node would end
+deeper than ``recheck_depth`` (0.5 mm), the step is solved once more with it in the contact set (measured: a 3.3 mm onset overshoot
 becomes 0.8 mm, the penalty's own working depth there being ~1 mm). This is the standard
 linearly-implicit Euler step (Baraff & Witkin 1998) with Dirichlet attached nodes: forces at
 the end of the step linearised about its start, solved for the interior velocity change.
@@ -589,34 +589,30 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
         # Penalty at the end of the step, linearised: with d1 = depth of x against the
         # surfaces at the END of the step, d(x_new) ~ d1 - n.(h v_new), so
         # f_w(x_new) ~ k (d1 - h n.v) n - h K_w dv with K_w = k n n^T. A pair is in the
-        # linearisation if it penetrates now (d1 > 0) or is predicted to (d1 - h n.v > 0): the
-        # latter keeps the contact of a node that rides on a surface moving away from it, and
-        # catches a fast node before it tunnels.
+        # linearisation if it penetrates now (d1 > 0), if it is predicted to (d1 - h n.v > 0: a node
+        # riding on a surface that moves away from it, a fast node before it tunnels), or if it touched
+        # the surface at the step's start, where the surface was then (d1 - h n.v_S > 0: a node pressed
+        # on a surface that recedes by more than its working depth within the step, force / k, a few um
+        # on fine meshes, follows it instead of falling in under its membrane's tension).
         d1, nrm = depth_normal(x[model.pair_node], model.pair_surface, model.surfaces, R, p)
-        vn = (nrm * v[model.pair_node]).sum(axis=1)
-        d_pred = d1 - h * vn
         # a pair may have no normal (NaN, e.g. a node at an ellipsoid's centre or beyond a cylinder's
         # ends): it stays out of contact, and its NaN must not reach the sums (0 * NaN = NaN)
         has_normal = np.isfinite(nrm).all(axis=1)
         nrm = np.where(has_normal[:, None], nrm, 0.0)
-        vn = np.where(has_normal, vn, 0.0)
+        vn = (nrm * v[model.pair_node]).sum(axis=1)
+        vs_n = (nrm * surface_point_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)).sum(axis=1)
         d_pred = d1 - h * vn
-        # the depth at the step's start, against the surfaces where they were then (d1 less the surface's
-        # normal advance h n.v_S): a node pressed on a surface that recedes by more than its working
-        # depth within the step (force / k, a few um on fine meshes) keeps its contact and follows
-        vs = surface_point_velocity(x[model.pair_node], model.pair_surface, p, w_WS, v_WSo)
-        vs_n = np.where(has_normal, (nrm * vs).sum(axis=1), 0.0)
         d_start = d1 - h * vs_n
         on = np.isfinite(d1) & ((d1 > 0.0) | (d_pred > 0.0) | (d_start > 0.0)) & has_normal
         fp = np.where(on, model.pair_k * d_pred, 0.0)[:, None] * nrm
         tau = model.contact_dissipation_time
         if tau > 0:  # - k tau n.(v_new - v_S) n, implicit: its h k tau n n^T joins the penalty's h^2 k n n^T
-            vn_rel = vn - vs_n
-            fp -= np.where(on, model.pair_k * tau * vn_rel, 0.0)[:, None] * nrm
+            fp -= np.where(on, model.pair_k * tau * (vn - vs_n), 0.0)[:, None] * nrm
         fw = np.bincount(band.pair_dof, weights=fp.ravel(), minlength=3 * model.n_nodes).reshape(-1, 3)
         rhs_I += fw[I]
-        # k n n^T of the pairs in contact, into the same weight buffer as the elements'
-        Kw = (model.pair_k * on * (1.0 + tau / h))[:, None, None] * (nrm[:, :, None] * nrm[:, None, :])
+        # k (1 + tau/h) n n^T of the pairs in contact, into the same weight buffer as the elements'
+        k_on = model.pair_k * on * contact_stiffness_factor(model, h)
+        Kw = k_on[:, None, None] * (nrm[:, :, None] * nrm[:, None, :])
         np.take(Kw.reshape(-1), band.pair_sel, out=model._sel_buf[len(band.elem_sel):])
     else:
         model._sel_buf[len(band.elem_sel):] = 0.0
@@ -648,6 +644,20 @@ def surface_point_velocity(points: NDArray, surface: NDArray, p_WS: NDArray, w_W
     return v + cross3(w, points - p_WS[surface])
 
 
+def contact_stiffness_factor(model: MembraneModel, h: float) -> float:
+    """1 + tau/h: the wrap contact's k (d - tau v_n) acts on a step's velocity change like a stiffness
+    k (1 + tau/h) (the penalty's h^2 k and the dissipation's h k tau in the step's matrix)."""
+    return 1.0 + model.contact_dissipation_time / h
+
+
+def _normal_speed_from_surface(model: MembraneModel, pairs: NDArray, nrm: NDArray, x: NDArray, v: NDArray,
+                               p_WS: NDArray, w_WS, v_WSo) -> NDArray:
+    """n.(v - v_S) of the nodes of wrap ``pairs`` against their surfaces (normals ``nrm``), m/s."""
+    nodes = model.pair_node[pairs]
+    v_S = surface_point_velocity(x[nodes], model.pair_surface[pairs], p_WS, w_WS, v_WSo)
+    return (nrm * (v[nodes] - v_S)).sum(axis=1)
+
+
 def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray, h: float,
                       R: NDArray, p: NDArray, on: NDArray, d_pred: NDArray, nrm: NDArray,
                       storage: NDArray, b: NDArray, w_WS=None, v_WSo=None) -> NDArray:
@@ -675,13 +685,11 @@ def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray,
     tau = model.contact_dissipation_time
     f_new = k * d_eff
     if tau > 0:  # the same dissipation as the step's own pairs, about the start velocity
-        nodes_new = model.pair_node[new]
-        vs = surface_point_velocity(x[nodes_new], model.pair_surface[new], p, w_WS, v_WSo)
-        f_new = f_new - k * tau * (n_new * (v[nodes_new] - vs)).sum(axis=1)
+        f_new = f_new - k * tau * _normal_speed_from_surface(model, new, n_new, x, v, p, w_WS, v_WSo)
     b2 = b.reshape(-1, 3).copy()
     np.add.at(b2, pos[model.pair_node[new]], (h * f_new)[:, None] * n_new)
     tgt = band.pair_sel_dof[new]
-    Kn = (h * h * k * (1.0 + tau / h))[:, None, None] * (n_new[:, :, None] * n_new[:, None, :])
+    Kn = (h * h * k * contact_stiffness_factor(model, h))[:, None, None] * (n_new[:, :, None] * n_new[:, None, :])
     ok = tgt >= 0
     st2 = storage.copy()
     np.add.at(st2, tgt[ok], Kn[ok])
@@ -827,9 +835,7 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         on = (depth > 0) & np.isfinite(nrm).all(axis=1)
         fn = model.pair_k[on] * depth[on]
         if model.contact_dissipation_time > 0 and on.any():
-            nodes = model.pair_node[on]
-            vs = surface_point_velocity(state.x[nodes], model.pair_surface[on], p, w_WS, v_WSo)
-            vn_rel = (nrm[on] * (state.v[nodes] - vs)).sum(axis=1)
+            vn_rel = _normal_speed_from_surface(model, np.flatnonzero(on), nrm[on], state.x, state.v, p, w_WS, v_WSo)
             fn = np.maximum(fn - model.pair_k[on] * model.contact_dissipation_time * vn_rel, 0.0)
         cf = -fn[:, None] * nrm[on]  # reaction on the surface
     else:

@@ -25,6 +25,7 @@ from .model import DEFAULT_TIME_STEP, ReverseImplant
 from .muscle_assembly import DEFAULT_RESOLUTION
 from .paths import read_toml
 from .systems.inverse_dynamics_controller import ControllerSettings
+from .trc import GAP_POLICIES
 
 #: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). "default":
 #: :data:`shoulder_drake.muscle_assembly.DEFAULT_RESOLUTION` (9 x 17, chosen by mesh convergence there);
@@ -104,7 +105,7 @@ class Scenario:
         if not _NAME.fullmatch(self.name):
             raise ScenarioError(f"scenario {self.name!r}: field 'name' must be a folder name: letters, digits "
                                 f"and '+-_.', not starting with '.'")
-        if self.motion_gaps not in ("raise", "interpolate", "keep"):
+        if self.motion_gaps not in GAP_POLICIES:
             raise ScenarioError(f"scenario '{self.name}': field 'motion_gaps' must be 'raise', 'interpolate' or "
                                 f"'keep', got {self.motion_gaps!r}")
         if isinstance(self.resolution, str) and self.resolution not in RESOLUTIONS:

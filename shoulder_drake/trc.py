@@ -42,7 +42,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 import pandas as pd
@@ -56,6 +56,8 @@ UNITS_TO_METRES: dict[str, float] = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 REQUIRED_KEYS: tuple[str, ...] = ("DataRate", "NumFrames", "NumMarkers", "Units")
 
 GapPolicy = Literal["raise", "interpolate", "keep"]
+#: The gap policies, in the order of :data:`GapPolicy`.
+GAP_POLICIES: tuple[str, ...] = get_args(GapPolicy)
 
 
 class TrcFormatError(ValueError):
@@ -207,7 +209,7 @@ def read_trc(path: str | os.PathLike, *, gaps: GapPolicy = "raise") -> MarkerTra
         FileNotFoundError: no such file.
     """
     path = Path(path)
-    if gaps not in ("raise", "interpolate", "keep"):
+    if gaps not in GAP_POLICIES:
         raise ValueError(f"gaps must be 'raise', 'interpolate' or 'keep', got {gaps!r}")
     try:
         with open(path, encoding="utf-8-sig", newline="") as fh:

@@ -38,6 +38,7 @@ Ports:
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -48,14 +49,28 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from shoulder_drake.membrane_coupling import CouplingLines, CouplingModel
-from shoulder_drake.membrane_step import (MembraneState, diagnostics, membrane_loads, step, surface_point_velocity,
-                                         wrap_reaction_split)
+from shoulder_drake.membrane_step import (MembraneLoads, MembraneState, diagnostics, membrane_loads, step,
+                                         surface_point_velocity, wrap_reaction_split)
 from shoulder_drake.muscle_assembly import MuscleAssembly
 from shoulder_drake.muscle_basis import ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial
 
 #: Diagnostics per segment, in the order of the ``diagnostics`` output.
 DIAGNOSTIC_FIELDS = ("origin_force_N", "insertion_force_N", "mean_stretch", "max_stretch", "wrap_contacts",
                      "max_wrap_depth_m")
+
+
+class _Now(NamedTuple):
+    """The membranes now (cache entry "membranes now"): the state after the staggered step, the wrap
+    surfaces' poses and velocities, the loads, and the poses of the bodies the membranes act on (world)."""
+
+    state: MembraneState
+    R_WS: np.ndarray  # (S, 3, 3)
+    p_WS: np.ndarray  # (S, 3)
+    w_WS: np.ndarray  # (S, 3) rad/s
+    v_WSo: np.ndarray  # (S, 3) m/s, of the surfaces' origins
+    loads: MembraneLoads
+    R_WB: np.ndarray  # (B, 3, 3)
+    p_WBo: np.ndarray  # (B, 3)
 
 
 class MembraneMuscles(LeafSystem):
@@ -177,8 +192,12 @@ class MembraneMuscles(LeafSystem):
     def current_state(self, context) -> tuple[MembraneState, np.ndarray, np.ndarray]:
         """The membranes now (attached nodes at the bones' current poses), and the wrap surfaces'
         orientations (S, 3, 3) and origins (S, 3) in the world."""
-        state, R, p = self._now_cache.Eval(context)[:3]
-        return state, R, p
+        now = self._now_cache.Eval(context)
+        return now.state, now.R_WS, now.p_WS
+
+    def _held_activations(self, context) -> np.ndarray:
+        """The activations the membranes were last stepped with (S,)."""
+        return self._stored(context)[6 * self._N: 6 * self._N + self._S]
 
     # --------------------------------------------------------------- per step
     def _bodies_state(self, context):
@@ -207,22 +226,22 @@ class MembraneMuscles(LeafSystem):
         p_WS = np.einsum("sij,sj->si", R[cs], self._m.p_BS) + p[cs]
         w_WS = w[cs]  # the surfaces' velocities, for the contacts' dissipation
         v_WSo = v0[cs] + cross3(w[cs], p_WS - p[cs])
-        z = self._stored(context)
         stored = self.membrane_state(context)
-        elapsed = context.get_time() - z[-1]
+        elapsed = context.get_time() - self._stored(context)[-1]
         if elapsed > 1e-12:
-            a = z[6 * self._N: 6 * self._N + self._S]
-            state = step(self._model, stored, x_att, v_att, R_WS, p_WS, a, elapsed, w_WS=w_WS, v_WSo=v_WSo)
+            state = step(self._model, stored, x_att, v_att, R_WS, p_WS, self._held_activations(context), elapsed,
+                         w_WS=w_WS, v_WSo=v_WSo)
         else:  # no step due (the initial state): the stored nodes, the attached ones where the bones are
             A = self._model.attached
             x, vel = stored.x.copy(), stored.v.copy()
             x[A], vel[A] = x_att, v_att
             state = MembraneState(x, vel)
         loads = membrane_loads(self._model, state, R_WS, p_WS, np.zeros(self._S), w_WS=w_WS, v_WSo=v_WSo)
-        value.set_value((state, R_WS, p_WS, loads, (R, p, w, v0), (w_WS, v_WSo)))
+        value.set_value(_Now(state, R_WS, p_WS, w_WS, v_WSo, loads, R, p))
 
     def _calc_basis(self, context, value) -> None:
-        state, R, p, loads, (_, origin, _, _), _ = self._now_cache.Eval(context)
+        now = self._now_cache.Eval(context)
+        loads, origin = now.loads, now.p_WBo
         B, S = len(self._bodies), len(self._names)
         r_att = loads.attached_point - origin[self._att_col]
         passive = np.zeros((B, 6))
@@ -236,8 +255,7 @@ class MembraneMuscles(LeafSystem):
             if self._wrap_follows_tension:
                 # a segment's wrap reactions split like its tension T = T_pas + a T_act (the activations it
                 # was stepped with): unchanged at those activations, and following the tension otherwise
-                a = self._stored(context)[6 * self._N: 6 * self._N + S]
-                seg, share_pas, share_act = wrap_reaction_split(self._model, loads, a)
+                seg, share_pas, share_act = wrap_reaction_split(self._model, loads, self._held_activations(context))
                 np.add.at(passive, cols, share_pas[:, None] * F_c)
                 np.add.at(active, (seg, cols), share_act[:, None] * F_c)
             else:
@@ -245,13 +263,12 @@ class MembraneMuscles(LeafSystem):
         value.set_value(ActivationBasis(self._names, self._bodies, passive, active))
 
     def _calc_lines(self, context, value) -> None:
-        state, R_WS, p_WS, _, (R, p, _, _), (w_WS, v_WSo) = self._now_cache.Eval(context)
-        a = self._stored(context)[6 * self._N: 6 * self._N + self._S]
+        now = self._now_cache.Eval(context)
         lines = self._coupling.lines(
-            state.x, state.v, a, self._h, surfaces=(R_WS, p_WS),
-            surface_velocity=lambda s, pts: surface_point_velocity(pts, s, p_WS, w_WS, v_WSo))
+            now.state.x, now.state.v, self._held_activations(context), self._h, surfaces=(now.R_WS, now.p_WS),
+            surface_velocity=lambda s, pts: surface_point_velocity(pts, s, now.p_WS, now.w_WS, now.v_WSo))
         c = self._column_of[lines.body]
-        p_BP = np.einsum("lji,lj->li", R[c], lines.p_WP - p[c])  # R_WB^T (p_WP - p_WBo)
+        p_BP = np.einsum("lji,lj->li", now.R_WB[c], lines.p_WP - now.p_WBo[c])  # R_WB^T (p_WP - p_WBo)
         value.set_value(replace(lines, p_BP=p_BP))
 
     def _calc_forces(self, context, out) -> None:
@@ -259,15 +276,15 @@ class MembraneMuscles(LeafSystem):
         out.set_value(externally_applied_forces(self._basis_cache.Eval(context), a))
 
     def _calc_diagnostics(self, context, out) -> None:
-        state, R, p, loads = self._now_cache.Eval(context)[:4]
+        now = self._now_cache.Eval(context)
         a = np.clip(self._activations.Eval(context), 0.0, 1.0)
-        d = diagnostics(self._model, state, R, p, a, loads=loads)
+        d = diagnostics(self._model, now.state, now.R_WS, now.p_WS, a, loads=now.loads)
         table = np.column_stack([np.linalg.norm(d.origin_force, axis=1), np.linalg.norm(d.insertion_force, axis=1),
                                  d.mean_stretch, d.max_stretch, d.n_contacts, d.max_depth])
         out.SetFromVector(table.ravel())
 
     def _update(self, context, discrete_state) -> None:
-        state = self._now_cache.Eval(context)[0]
+        state = self._now_cache.Eval(context).state
         a = np.clip(self._activations.Eval(context), 0.0, 1.0)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([state.x.ravel(), state.v.ravel(), a, [context.get_time()]]))
