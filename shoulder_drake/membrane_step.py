@@ -67,9 +67,11 @@ already contain the soft tissue, so adding the muscles' weight here would count 
 Forces on bones (:func:`membrane_loads`): the elastic forces the membrane applies to the
 attached nodes, split passive + per unit activation of the node's segment (exact: forces are
 affine in activation at fixed state), and the reactions of the wrap contacts on the surfaces
-(at fixed state they do not depend on activation: their per-activation part is zero), applied
-at the contact node positions (on the line of action of the normal), plus the damping
-reactions on the attached nodes, reported apart (zero in quiet equilibrium).
+(at fixed state they do not depend on activation), applied at the contact node positions (on the
+line of action of the normal), plus the damping reactions on the attached nodes, reported apart
+(zero in quiet equilibrium). With each contact comes the normal part of its node's elastic force
+per unit activation: what a unit of activation would add to that reaction in quasi-static contact
+(:func:`wrap_reaction_split`, for the controller's basis).
 
 >>> import numpy as np
 >>> from shoulder_drake.membrane_mesh import loft_segment
@@ -107,7 +109,7 @@ from shoulder_drake.membrane_fem import (
     fibre_stretch, line_stretch, make_elements, subset_elements,
 )
 from shoulder_drake.membrane_mesh import SegmentMesh
-from shoulder_drake.muscle_basis import cross3, wrap_reaction_shares
+from shoulder_drake.muscle_basis import cross3, wrap_reactions_per_activation
 from shoulder_drake.wrap_surfaces import WRAP_STIFFNESS, WrapSet, depth_normal
 
 #: Muscle density [kg/m^3] (DESIGN §4; Mendez & Keys 1960, 1060 kg/m^3).
@@ -764,6 +766,12 @@ class MembraneLoads:
         contact_pair: (C,) their index among the model's wrap pairs.
         contact_point: (C, 3) application points (the contact nodes) [m].
         contact_force: (C, 3) force ON THE SURFACE [N] (activation-independent at fixed state).
+        contact_normal: (C, 3) the surfaces' outward unit normals at the contact nodes.
+        contact_active_normal: (C,) -n . g_act: the normal force per unit activation of its segment with
+            which the membrane's elements press the contact node onto its surface at this shape [N]
+            (g_act the node's elastic force per unit activation; negative where activation would lift
+            the node off). In quasi-static contact the penalty force balances the node's elastic force,
+            so this is the part of the contact reaction that follows the activation.
         surface_force: (S, 3) resultant force on each surface [N].
         surface_moment: (S, 3) its moment about the world origin [N m].
     """
@@ -780,6 +788,8 @@ class MembraneLoads:
     contact_pair: NDArray[np.int64]
     contact_point: NDArray[np.float64]
     contact_force: NDArray[np.float64]
+    contact_normal: NDArray[np.float64]
+    contact_active_normal: NDArray[np.float64]
     surface_force: NDArray[np.float64]
     surface_moment: NDArray[np.float64]
 
@@ -814,9 +824,8 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
     """
     R, p, activation = _check_inputs(model, state, R_WS, p_WS, activation)
     el = model._att_elements  # exact for the attached nodes' forces, ~2/n_along of the work
-    lam_bar = None
-    if model.elements.line is not None:  # the active law needs whole lines
-        lam_bar = line_stretch(model.elements, state.x)[model._att_index]
+    lam_line = line_stretch(model.elements, state.x) if model.elements.line is not None else None
+    lam_bar = None if lam_line is None else lam_line[model._att_index]  # the active law needs whole lines
     ev = evaluate(el, state.x, activation, stiffness=None, energy=False, line_stretch_=lam_bar)
     A = model.attached
     f_pas = assemble_forces(el, ev.force_passive)[A]
@@ -844,6 +853,8 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
     cn = model.pair_node[on]
     cs = model.pair_surface[on]
     cp = state.x[cn]
+    normal = nrm[on] if len(model.pair_node) else np.zeros((0, 3))
+    active_normal = -np.einsum("ci,ci->c", normal, _active_node_force(model, state.x, cn, lam_line))
     sf = np.zeros((S, 3))
     sm = np.zeros((S, 3))
     np.add.at(sf, cs, cf)
@@ -852,26 +863,40 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         attached_nodes=A, attached_segment=model.attached_segment, attached_end=model.attached_end,
         attached_point=state.x[A].copy(), attached_passive=f_pas, attached_active=f_act,
         attached_damping=damp, contact_node=cn, contact_surface=cs, contact_pair=np.flatnonzero(on), contact_point=cp,
-        contact_force=cf, surface_force=sf, surface_moment=sm)
+        contact_force=cf, contact_normal=normal, contact_active_normal=active_normal,
+        surface_force=sf, surface_moment=sm)
+
+
+def _active_node_force(model: MembraneModel, x: NDArray, nodes: NDArray, lam_line: NDArray | None) -> NDArray:
+    """(len(nodes), 3) elastic force per unit activation of its segment on each of ``nodes`` [N]: the fibre
+    law over the elements touching them only (with their lines' mean stretch ``lam_line``, (E,))."""
+    if len(nodes) == 0:
+        return np.zeros((0, 3))
+    near = np.zeros(model.n_nodes, dtype=bool)
+    near[nodes] = True
+    touching = near[model.elements.tris].any(axis=1)
+    el = subset_elements(model.elements, touching)
+    ev = evaluate(el, x, None, parts="fibre", energy=False,
+                  line_stretch_=None if lam_line is None else lam_line[touching])
+    return assemble_forces(el, ev.force_active)[nodes]
 
 
 def wrap_reaction_split(model: MembraneModel, loads: MembraneLoads, activation: ArrayLike
                         ) -> tuple[NDArray, NDArray, NDArray]:
-    """Each wrap contact's segment and the shares of its reaction in the passive basis and per unit
-    activation, split like the segment's tension (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`,
-    from the attached-node forces and the resultant of the segment's reactions in ``loads``).
+    """Each wrap contact's segment and its reaction on the surface split into a passive part and a part
+    per unit activation (:func:`shoulder_drake.muscle_basis.wrap_reactions_per_activation`: from each
+    contact node's elastic force per unit activation, bounded by the segment's end forces in ``loads``).
 
     Returns:
-        (segment (C,), share_passive (C,), share_active (C,)) per contact of ``loads``.
+        (segment (C,), passive (C, 3) [N], active (C, 3) [N per unit activation]) per contact of
+        ``loads``, with ``passive + activation[segment] active = loads.contact_force``.
     """
-    S = model.n_segments
     seg = model.node_segment[loads.contact_node]
-    t_pas = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_passive, axis=1), minlength=S)
-    t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1), minlength=S)
-    resultant = np.linalg.norm(np.stack([np.bincount(seg, loads.contact_force[:, k], minlength=S)
-                                         for k in range(3)], axis=1), axis=1)
-    share_pas, share_act = wrap_reaction_shares(t_pas, t_act, np.asarray(activation, dtype=float), resultant)
-    return seg, share_pas[seg], share_act[seg]
+    t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1),
+                        minlength=model.n_segments)
+    passive, active = wrap_reactions_per_activation(loads.contact_force, loads.contact_normal,
+                                                    loads.contact_active_normal, seg, activation, t_act)
+    return seg, passive, active
 
 
 @dataclass(frozen=True)

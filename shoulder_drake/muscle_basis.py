@@ -58,43 +58,56 @@ class ActivationBasis:
         return cls(tuple(segment_names), (), np.zeros((0, 6)), np.zeros((len(segment_names), 0, 6)))
 
 
-def wrap_reaction_shares(tension_passive: np.ndarray, tension_active: np.ndarray, activations: np.ndarray,
-                         reaction_N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """How each segment's wrap reactions split into the passive basis and the basis per unit activation.
+def wrap_reactions_per_activation(contact_force: np.ndarray, contact_normal: np.ndarray,
+                                  active_normal: np.ndarray, segment: np.ndarray, activations: np.ndarray,
+                                  tension_active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each wrap contact's reaction on its surface, split into a passive part and a part per unit
+    activation of the contact node's segment.
 
-    A frictionless wrap presses on its surface in proportion to the tension over it, so the reactions
-    follow the tension T(a) = T_pas + a T_act: at the activations a the membranes were stepped with they
-    are exactly the penalty reactions R, and a unit of activation adds R T_act / T(a). Only the part of
-    R the tension can carry follows it, though: in equilibrium the resultant of a membrane's wrap
-    reactions is at most the sum of its end forces (2 T sin(θ/2) ≤ 2 T for a wrap angle θ; T here is the
-    summed attached-node force magnitude of both ends, i.e. 2 T). A resultant beyond it is no tension
-    effect but a transient (nodes that overshot into the surface) and stays with the state. Without this
-    cap a slack muscle (T_pas ≈ 0) gave R / a per unit activation: at a = 0.08 the teres minor's 15 nodes
-    hitting its wrap became 4.6 kN per unit activation for one step (measured, 9 x 17 mesh), and the QP
-    co-activated every muscle.
+    A contact node pressed onto a frictionless surface is held there, quasi-statically, by the normal part
+    of its own elastic force: the penalty reaction balances n . (g_pas + a g_act), with g_act the node's
+    elastic force per unit activation at the current shape. So a unit of activation adds the reaction
+    -max(-n . g_act, 0) n on the surface (a contact pushes, never pulls: a node the activation would lift
+    off keeps the reaction it has). Node by node this is the tension's wrap pressure of the activated fibres
+    over the node; its resultant per segment is at most the segment's end forces per unit activation
+    (equilibrium of the per-unit forces: |sum R| = |F_origin + F_insertion| <= T_act), and is scaled down to
+    it where a crumpled shape would give more. The rest of the reaction the membranes have now is passive,
+    so at the activations they were stepped with the split is exact.
+
+    It replaces splitting a segment's resultant like its tension, R T_act / (T_pas + a T_act), which agrees
+    with it where the muscle is taut and in contact but blows up for a slack one: one node of a slack
+    deltoid touching its wrap (2.9 N) became ~1.5 kN per unit activation for a single step (9 x 17 mesh,
+    at 1.603 s of the intact raise), where this split gives ~0.2 kN, steady over the steps.
 
     Args:
-        tension_passive, tension_active: (S,) summed attached-node force magnitudes, passive and per unit
-            activation [N].
+        contact_force: (C, 3) each contact's reaction on its surface [N], world.
+        contact_normal: (C, 3) the surface's outward unit normal at the contact.
+        active_normal: (C,) -n . g_act [N per unit activation] (``MembraneLoads.contact_active_normal``).
+        segment: (C,) the contact node's segment.
         activations: (S,) the activations the membranes were stepped with.
-        reaction_N: (S,) magnitude of the resultant of each segment's wrap reactions [N].
+        tension_active: (S,) summed attached-node force magnitudes per unit activation [N].
 
     Returns:
-        (share_passive, share_active), each (S,): a segment's reaction R enters the basis as
-        ``share_passive R`` (passive) and ``share_active R`` (per unit activation), with
-        ``share_passive + a share_active = 1`` and ``share_active |R| <= T_act``.
+        (passive, active), each (C, 3) [N, N per unit activation], with
+        ``passive + activations[segment] active = contact_force``.
 
-    >>> sp, sa = wrap_reaction_shares(np.array([0.0, 0.0]), np.array([100.0, 100.0]), np.array([0.5, 0.5]),
-    ...                               np.array([30.0, 200.0]))
-    >>> sa.round(3).tolist(), (sp + 0.5 * sa).tolist()   # the second: 200 N > T = 50 N, capped
-    ([2.0, 0.5], [1.0, 1.0])
+    >>> n = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])   # two nodes on a floor, normal +y
+    >>> f = np.array([[0.0, -3.0, 0.0], [0.0, -1.0, 0.0]])  # pressing it with 3 N and 1 N
+    >>> passive, active = wrap_reactions_per_activation(f, n, np.array([4.0, -2.0]), np.array([0, 0]),
+    ...                                                 np.array([0.5]), np.array([100.0]))
+    >>> active[:, 1].tolist(), passive[:, 1].tolist()   # the second would lift off: it stays passive
+    ([-4.0, -0.0], [-1.0, -1.0])
     """
-    t_pas, t_act = np.asarray(tension_passive, float), np.asarray(tension_active, float)
-    a, r = np.asarray(activations, float), np.asarray(reaction_N, float)
-    t_now = t_pas + a * t_act
-    follow = np.where(r > t_now, t_now / np.where(r > 0, r, 1.0), 1.0)  # the part the tension can carry
-    share_active = np.where(t_now > 0, follow * t_act / np.where(t_now > 0, t_now, 1.0), 0.0)
-    return 1.0 - a * share_active, share_active
+    f = np.asarray(contact_force, float).reshape(-1, 3)
+    n = np.asarray(contact_normal, float).reshape(-1, 3)
+    seg = np.asarray(segment, dtype=int)
+    t_act = np.asarray(tension_active, float)
+    active = -np.maximum(np.asarray(active_normal, float), 0.0)[:, None] * n
+    resultant = np.linalg.norm(np.stack([np.bincount(seg, active[:, k], minlength=len(t_act))
+                                         for k in range(3)], axis=1), axis=1)
+    scale = np.where(resultant > t_act, t_act / np.where(resultant > 0, resultant, 1.0), 1.0)
+    active *= scale[seg][:, None]
+    return f - np.asarray(activations, float)[seg][:, None] * active, active
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -14,8 +14,8 @@ step, DESIGN §4):
   would have put them;
 * outputs, from the membranes now: the spatial forces of the attachments and of the wrap contacts on
   each bone, for the plant's ``applied_spatial_force`` port; the activation basis (passive + per unit
-  activation of each segment, per body) for the controller, in which a segment's wrap reactions follow
-  its tension (``wrap_reactions_follow_tension``; measured at 5 x 9 without it: the deltoids' reaction on
+  activation of each segment, per body) for the controller, in which the wrap reactions follow the
+  activations (``wrap_reactions_follow_activation``; measured at 5 x 9 without it: the deltoids' reaction on
   the scapula's ``deltsca`` ellipsoid, 1.3 kN, grew with their activation step after step while the
   controller took it as passive, and the co-contraction escalated, summed activation 1.1 -> 6.4 and
   |JRF| 502 %BW at 46 deg; with it 1.0 and 77 %BW); the implicit stiffness lines
@@ -85,20 +85,19 @@ class MembraneMuscles(LeafSystem):
             ``body_poses`` and ``body_spatial_velocities`` inputs.
         fixed_bodies: bodies that never move (no coupling lines on them; default with a ``plant``: the
             bodies welded to the world).
-        wrap_reactions_follow_tension: in the basis (and so in the forces), each segment's wrap reactions
-            on the bones split like its tension, T = T_pas + a T_act (summed attached-node force
-            magnitudes, passive and per unit activation), around the activations the membranes were
-            stepped with: a frictionless wrap presses on its surface in proportion to the tension over
-            it, so raising a muscle's activation raises its wrap reaction at once. At those activations
-            the reactions are exactly the membranes' penalty reactions. Only the part of a segment's
-            resultant reaction its tension can carry (at most T) follows it
-            (:func:`shoulder_drake.muscle_basis.wrap_reaction_shares`). False: the reactions are passive
-            (fixed at the state), the exact split of the forces at a fixed state.
+        wrap_reactions_follow_activation: in the basis (and so in the forces), each wrap contact's
+            reaction on its bone has a part per unit activation of its segment: the normal part of the
+            contact node's elastic force per unit activation at the current shape, which the surface
+            balances in quasi-static contact (a frictionless wrap presses in proportion to the tension
+            over it, so raising a muscle's activation raises its wrap reaction at once). At the activations
+            the membranes were stepped with, the reactions are exactly the membranes' penalty reactions
+            (:func:`shoulder_drake.muscle_basis.wrap_reactions_per_activation`). False: the reactions are
+            passive (fixed at the state), the exact split of the forces at a fixed state.
     """
 
     def __init__(self, muscles: MuscleAssembly, time_step: float, initial_state: MembraneState | None = None,
                  plant=None, fixed_bodies: tuple[int, ...] | None = None,
-                 wrap_reactions_follow_tension: bool = True):
+                 wrap_reactions_follow_activation: bool = True):
         super().__init__()
         self._m = muscles
         self._model = muscles.membranes
@@ -124,7 +123,7 @@ class MembraneMuscles(LeafSystem):
             self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
                                                              AbstractValue.Make([SpatialVelocity()]))
             pose_tickets = {self._poses.ticket(), self._velocities.ticket()}
-        self._wrap_follows_tension = bool(wrap_reactions_follow_tension)
+        self._wrap_follows_activation = bool(wrap_reactions_follow_activation)
         self._coupling = CouplingModel(self._model, muscles.attached_body, muscles.surface_body,
                                        skip_bodies=tuple(fixed_bodies or ()))
         self._activations = self.DeclareVectorInputPort("activations", S)
@@ -251,15 +250,15 @@ class MembraneMuscles(LeafSystem):
         np.add.at(active, (loads.attached_segment, self._att_col), point_force_to_spatial(r_att, loads.attached_active))
         if len(loads.contact_force):
             cols = self._surf_col[loads.contact_surface]
-            F_c = point_force_to_spatial(loads.contact_point - origin[cols], loads.contact_force)
-            if self._wrap_follows_tension:
-                # a segment's wrap reactions split like its tension T = T_pas + a T_act (the activations it
-                # was stepped with): unchanged at those activations, and following the tension otherwise
-                seg, share_pas, share_act = wrap_reaction_split(self._model, loads, self._held_activations(context))
-                np.add.at(passive, cols, share_pas[:, None] * F_c)
-                np.add.at(active, (seg, cols), share_act[:, None] * F_c)
+            r_c = loads.contact_point - origin[cols]
+            if self._wrap_follows_activation:
+                # each contact's reaction follows its node's elastic force per unit activation: unchanged at
+                # the activations the membranes were stepped with
+                seg, f_pas, f_act = wrap_reaction_split(self._model, loads, self._held_activations(context))
+                np.add.at(passive, cols, point_force_to_spatial(r_c, f_pas))
+                np.add.at(active, (seg, cols), point_force_to_spatial(r_c, f_act))
             else:
-                np.add.at(passive, cols, F_c)
+                np.add.at(passive, cols, point_force_to_spatial(r_c, loads.contact_force))
         value.set_value(ActivationBasis(self._names, self._bodies, passive, active))
 
     def _calc_lines(self, context, value) -> None:

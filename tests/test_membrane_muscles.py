@@ -44,13 +44,13 @@ def _rest_poses(plant) -> list:
 
 class _Standalone:
     """A MembraneMuscles with its pose/velocity inputs fixed to the rest pose (bones held there). Its wrap
-    reactions are passive by default (``follow_tension=False``): the exact split of the forces at a fixed
+    reactions are passive by default (``follow_activation=False``): the exact split of the forces at a fixed
     state, which the tests below check against the numerics."""
 
-    def __init__(self, skeleton, muscles, activation, follow_tension: bool = False):
+    def __init__(self, skeleton, muscles, activation, follow_activation: bool = False):
         self.muscles = muscles
         self.poses = _rest_poses(skeleton.plant)
-        self.system = MembraneMuscles(muscles, H, wrap_reactions_follow_tension=follow_tension)
+        self.system = MembraneMuscles(muscles, H, wrap_reactions_follow_activation=follow_activation)
         self.context = self.system.CreateDefaultContext()
         self.system.GetInputPort("body_poses").FixValue(self.context, self.poses)
         self.system.GetInputPort("body_spatial_velocities").FixValue(
@@ -263,7 +263,7 @@ def test_tear_removes_exactly_that_segment(skeleton, coarse):
     assert len(torn.p_BA) == len(coarse.p_BA) - n_att and len(alone.p_BA) == n_att
     assert torn.membranes.n_nodes == coarse.membranes.n_nodes - COARSE[0] * COARSE[1]
     # the torn system has one activation, basis row and diagnostics row fewer
-    sys_torn = MembraneMuscles(torn, H, wrap_reactions_follow_tension=False)
+    sys_torn = MembraneMuscles(torn, H, wrap_reactions_follow_activation=False)
     assert sys_torn.GetInputPort("activations").size() == 18
     assert sys_torn.GetOutputPort("diagnostics").size() == 18 * len(DIAGNOSTIC_FIELDS)
     # stepped under the same activations, full = torn + supraspinatus alone: the torn segment's
@@ -408,12 +408,12 @@ def test_diagnostics_and_their_consistency_with_the_basis(skeleton, coarse, sett
     assert n_contacts.sum() > 0 and deepest.max() < 0.005
 
 
-def test_wrap_reactions_follow_the_tension_they_come_from(skeleton, coarse):
-    """With ``wrap_reactions_follow_tension`` (the default), a segment's wrap reactions split like its
-    tension: at the activations the membranes were stepped with they are the penalty reactions exactly,
-    and otherwise they scale with T_pas + a T_act; the attached-node forces are unchanged."""
+def test_wrap_reactions_follow_the_activation(skeleton, coarse):
+    """With ``wrap_reactions_follow_activation`` (the default), the wrap reactions have a part per unit
+    activation: at the activations the membranes were stepped with they are the penalty reactions exactly,
+    and otherwise they change with the activation; the attached-node forces are unchanged."""
     exact = _Standalone(skeleton, coarse, 0.0)
-    follow = _Standalone(skeleton, coarse, 0.0, follow_tension=True)
+    follow = _Standalone(skeleton, coarse, 0.0, follow_activation=True)
     rng = np.random.default_rng(1)
     a_run = rng.random(exact.n_segments)
     for bench in (exact, follow):
@@ -436,26 +436,32 @@ def test_wrap_reactions_follow_the_tension_they_come_from(skeleton, coarse):
     np.testing.assert_allclose(d_follow[others], d_exact[others], atol=1e-9)
 
 
-def test_wrap_reaction_shares_follow_the_tension_only_as_far_as_it_can_carry():
-    from shoulder_drake.muscle_basis import wrap_reaction_shares
+def test_wrap_reactions_per_activation_push_balance_and_stay_within_the_end_forces():
+    from shoulder_drake.muscle_basis import wrap_reactions_per_activation
 
     rng = np.random.default_rng(3)
-    t_pas, t_act = rng.random(200) * 50.0, rng.random(200) * 500.0
-    t_pas[:20] = 0.0  # slack muscles
-    a = rng.random(200)
-    a[:10] = 0.0
-    r = rng.random(200) * 2.0 * (t_pas + a * t_act) + rng.random(200)  # some beyond the tension
-    sp, sa = wrap_reaction_shares(t_pas, t_act, a, r)
-    # exact at the activations the membranes were stepped with, and never more per unit activation than
-    # the tension a unit of activation adds
-    np.testing.assert_allclose(sp + a * sa, 1.0, rtol=0, atol=1e-12)
-    assert np.all(sa * r <= t_act * (1 + 1e-12)) and np.all(sa >= 0)
-    # within the tension: the split of the tension itself
-    t_now = t_pas + a * t_act
-    within = (r <= t_now) & (t_now > 0)
-    np.testing.assert_allclose(sa[within], t_act[within] / t_now[within])
-    # the measured case: a slack teres minor at a = 0.08 with a 4.6 kN overshoot no longer gives R / a
-    sp1, sa1 = wrap_reaction_shares(np.array([0.0]), np.array([300.0]), np.array([0.08]), np.array([4600.0]))
-    assert sa1[0] * 4600.0 == pytest.approx(300.0) and sa1[0] * 4600.0 < 4600.0 / 0.08
-    # no tension at all: everything stays with the state
-    assert wrap_reaction_shares(np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1)) == (1.0, 0.0)
+    C, S = 300, 7
+    n = rng.normal(size=(C, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    f = -rng.random((C, 1)) * 5.0 * n  # penalty reactions on the surfaces: along -n
+    fa = rng.normal(size=C) * 20.0  # some negative: activation would lift those nodes off
+    seg = rng.integers(0, S, C)
+    a = rng.random(S)
+    t_act = rng.random(S) * 400.0
+    t_act[0] = 1.0  # a segment whose contacts would exceed its end forces: scaled down
+    passive, active = wrap_reactions_per_activation(f, n, fa, seg, a, t_act)
+    # exact at the activations the membranes were stepped with
+    np.testing.assert_allclose(passive + a[seg][:, None] * active, f, rtol=0, atol=1e-12)
+    # a unit of activation pushes each contact onto its surface (reaction along -n), never pulls
+    along = np.einsum("ci,ci->c", active, n)
+    np.testing.assert_allclose(active, along[:, None] * n, atol=1e-12)
+    assert np.all(along <= 1e-12) and np.all(along[fa <= 0] == 0.0)
+    # unscaled where the segment's resultant is within its end forces, and never beyond them
+    resultant = np.linalg.norm(np.stack([np.bincount(seg, active[:, k], minlength=S) for k in range(3)], 1), axis=1)
+    assert np.all(resultant <= t_act * (1 + 1e-12))
+    raw = np.linalg.norm(np.stack([np.bincount(seg, np.maximum(fa, 0) * n[:, k], minlength=S)
+                                   for k in range(3)], 1), axis=1)
+    within = raw <= t_act
+    assert not within[0] and within.sum() >= 3
+    ok = within[seg]
+    np.testing.assert_allclose(-along[ok], np.maximum(fa, 0)[ok], rtol=1e-12)

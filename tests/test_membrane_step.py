@@ -11,7 +11,7 @@ from shoulder_drake.membrane_fem import internal_forces
 from shoulder_drake.membrane_mesh import loft_segment
 from shoulder_drake.membrane_step import (
     MembraneState, SegmentSpec, build_model, diagnostics, kinetic_energy, membrane_loads,
-    rest_state, settle, step,
+    rest_state, settle, step, wrap_reaction_split,
 )
 from shoulder_drake.wrap_surfaces import WrapSet, WrapSurface, penetration
 
@@ -412,3 +412,46 @@ def test_a_pressed_node_follows_a_receding_surface(n_along):
         depth = penetration(st.x[model.pair_node], model.pair_surface, surf, R, p_k)[0].max()
         assert np.abs(st.v).max() < 1.2 * np.linalg.norm(u)
         assert depth < 1.5 * settled_depth
+
+
+def _reaction_resultant(model, state, R, p, a):
+    loads = membrane_loads(model, state, R, p, a)
+    return loads, loads.contact_force.sum(axis=0)
+
+
+def test_the_wrap_reaction_per_unit_activation_is_the_change_of_the_settled_reaction():
+    # A strip wrapped over a drum, settled at a = 0.3: the reaction a unit of activation adds (from the
+    # contact nodes' elastic force per unit activation) must predict how the settled reaction changes when
+    # the activation does (a finite difference through the physics: settle again at a + da).
+    model, R, p = _wrapped_strip("cylinder")
+    a0, da = 0.3, 0.02
+    st0, _ = settle(model, rest_state(model), R, p, np.array([a0]), v_tol=1e-10)
+    loads, r0 = _reaction_resultant(model, st0, R, p, np.array([a0]))
+    seg, passive, active = wrap_reaction_split(model, loads, np.array([a0]))
+    np.testing.assert_allclose(passive + a0 * active, loads.contact_force, atol=1e-12)
+    st1, _ = settle(model, st0, R, p, np.array([a0 + da]), v_tol=1e-10)
+    _, r1 = _reaction_resultant(model, st1, R, p, np.array([a0 + da]))
+    measured = (r1 - r0) / da
+    predicted = active.sum(axis=0)
+    assert np.linalg.norm(measured) > 1.0  # N per unit activation (4.6 N; T_act 45 N): the wrap carries tension
+    np.testing.assert_allclose(predicted, measured, rtol=0, atol=0.03 * np.linalg.norm(measured))
+
+
+def test_a_straight_strip_touching_a_surface_adds_no_wrap_reaction_with_activation():
+    # A straight strip whose middle row dips 20 um into a drum below it: the penalty pushes those nodes
+    # out, but the fibres through them are straight, so activating the strip presses no harder on the drum.
+    # (Splitting the reaction like the tension, R T_act / T(a), made that R grow ~100-fold per unit of
+    # activation at a = 0.01: a slack muscle touching a wrap became a large force in the controller's basis.)
+    r, depth = 0.04, 20e-6
+    surf = WrapSet.from_surfaces([WrapSurface("cylinder", (r, 0.05), "drum")])
+    R, p = np.eye(3)[None], np.zeros((1, 3))
+    Y = r - depth
+    mesh = loft_segment([[-0.05, Y, -0.005], [-0.05, Y, 0.005]], [[0.05, Y, -0.005], [0.05, Y, 0.005]], 3, 21)
+    model = build_model([SegmentSpec("strip", mesh, thickness=THICK, wrap_surfaces=(0,))], surf)
+    a = np.array([0.01])
+    loads = membrane_loads(model, rest_state(model), R, p, a)
+    assert len(loads.contact_node) >= 3 and np.linalg.norm(loads.contact_force.sum(axis=0)) > 1.0
+    _, passive, active = wrap_reaction_split(model, loads, a)
+    t_act = np.linalg.norm(loads.attached_active, axis=1).sum()
+    assert np.linalg.norm(active.sum(axis=0)) < 1e-6 * t_act
+    np.testing.assert_allclose(passive, loads.contact_force, atol=1e-12)

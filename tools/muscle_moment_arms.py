@@ -125,9 +125,9 @@ def humerus_wrap_moments(sd, loads, activation: float, humerus: int, p_WGH: np.n
     (:func:`shoulder_drake.membrane_step.wrap_reaction_split`)."""
     membranes = sd.muscles.membranes
     S = len(membranes.segment_names)
-    seg, _, share = wrap_reaction_split(membranes, loads, np.full(S, activation))
+    seg, _, f_act = wrap_reaction_split(membranes, loads, np.full(S, activation))
     on = np.asarray(sd.muscles.surface_body)[loads.contact_surface] == humerus
-    M = np.cross(loads.contact_point[on] - p_WGH, loads.contact_force[on]) * share[on][:, None]
+    M = np.cross(loads.contact_point[on] - p_WGH, f_act[on])
     out = np.zeros((S, 3))
     np.add.at(out, seg[on], M)
     return out
