@@ -10,8 +10,9 @@ state under that activation), and for each segment inserting on the humerus it p
   the arm), **axial** (about h) and **plane** (about h x e: + swings the arm towards e);
 * ``+wrap``: the elevation moment arm with the segment's reactions on the humerus's own wrap
   surfaces added (e.g. the deltoids on ``hhead``, a sphere 6 mm off the GH centre), split per unit
-  activation as the controller's basis splits them (a reaction follows its segment's tension,
-  :class:`shoulder_drake.systems.membrane_muscles.MembraneMuscles`): the moment the QP sees;
+  activation as the controller's basis splits them (a contact's reaction follows its node's elastic force
+  per unit activation, :func:`shoulder_drake.muscle_basis.wrap_reactions_per_activation`): the moment the
+  QP sees;
 * passive (all activations 0, settled again): the force on the insertion nodes (N), its elevation
   moment (N m), the segment's mean fibre stretch, and the Seth lines' length over their length at rest;
 * the moment arms for the Seth 2019 lines of the segment (``[segments.sources] grouping`` of
@@ -57,6 +58,7 @@ import csv
 import re
 import sys
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -66,7 +68,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.membrane_step import diagnostics, membrane_loads, settle, wrap_reaction_split  # noqa: E402
+from shoulder_drake.membrane_step import (  # noqa: E402
+    MembraneLoads, MembraneState, SegmentDiagnostics, diagnostics, membrane_loads, settle, wrap_reaction_split,
+)
 from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
 from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
@@ -103,20 +107,63 @@ def seth_length(lines, names, pose_of) -> float:
     return total / weight
 
 
-def settled_loads(sd, q, activation):
-    """Membrane loads and diagnostics at joint positions q, settled under one activation for every segment."""
+#: Settling limits of :func:`muscle_moment_arms.settled_loads`: at most 400 steps of 1 ms, quiet below 1e-5 m/s.
+SETTLE_MAX_STEPS, SETTLE_SPEED = 400, 1e-5
+
+
+@dataclass(frozen=True)
+class SettledMembranes:
+    """All membranes settled at one posture under one activation (world frame W throughout).
+
+    Attributes:
+        plant_context: the plant's context at the posture (joint positions set).
+        state: the settled membrane state (node positions x [m] and velocities v [m/s], world).
+        R_WS, p_WS: (S, 3, 3), (S, 3) wrap-surface poses in the world [-, m].
+        activation: (n_segments,) the activation every segment was settled under [-].
+        loads: :func:`shoulder_drake.membrane_step.membrane_loads` of that state.
+        diagnostics: :func:`shoulder_drake.membrane_step.diagnostics` of that state at ``activation``.
+        settle_steps: the number of 1 ms steps the settling took (400 = the limit: not quiet).
+        max_speed: the fastest node's speed at the end [m/s] (quiet: every velocity component below 1e-5 m/s).
+    """
+
+    plant_context: object
+    state: MembraneState
+    R_WS: np.ndarray
+    p_WS: np.ndarray
+    activation: np.ndarray
+    loads: MembraneLoads
+    diagnostics: SegmentDiagnostics
+    settle_steps: int
+    max_speed: float
+
+
+def settle_membranes(sd, q: np.ndarray, activation: float) -> SettledMembranes:
+    """Settle every membrane at joint positions ``q`` [rad, m] with every segment at ``activation``.
+
+    The initial state at the posture, then at most 400 steps of 1 ms with the attachments held until every
+    node velocity component is below 1e-5 m/s.
+    """
     plant, membranes = sd.model.plant, sd.muscles.membranes
     context = sd.diagram.CreateDefaultContext()
-    pc = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(pc, q)
-    poses = [plant.EvalBodyPoseInWorld(pc, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
-    mc = sd.membranes.GetMyMutableContextFromRoot(context)
-    sd.membranes.set_membrane_state(mc, sd.muscles.initial_state(poses, h=plant.time_step()))
-    a = np.full(len(membranes.segment_names), activation)
-    state, R_WS, p_WS = sd.membranes.current_state(mc)
-    state, _ = settle(membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, q)
+    X_WB = [plant.EvalBodyPoseInWorld(plant_context, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
+    membrane_context = sd.membranes.GetMyMutableContextFromRoot(context)
+    sd.membranes.set_membrane_state(membrane_context, sd.muscles.initial_state(X_WB, h=plant.time_step()))
+    a = np.full(len(membranes.segment_names), float(activation))
+    state, R_WS, p_WS = sd.membranes.current_state(membrane_context)
+    state, steps = settle(membranes, state, R_WS, p_WS, a, max_steps=SETTLE_MAX_STEPS, v_tol=SETTLE_SPEED)
     loads = membrane_loads(membranes, state, R_WS, p_WS, a)
-    return pc, loads, diagnostics(membranes, state, R_WS, p_WS, a, loads=loads)
+    return SettledMembranes(plant_context, state, np.asarray(R_WS), np.asarray(p_WS), a, loads,
+                            diagnostics(membranes, state, R_WS, p_WS, a, loads=loads), steps,
+                            float(np.linalg.norm(state.v, axis=1).max(initial=0.0)))
+
+
+def settled_loads(sd, q, activation):
+    """Membrane loads and diagnostics at joint positions q, settled under one activation for every segment
+    (:func:`settle_membranes`): (plant context, loads, diagnostics)."""
+    settled = settle_membranes(sd, q, activation)
+    return settled.plant_context, settled.loads, settled.diagnostics
 
 
 def humerus_wrap_moments(sd, loads, activation: float, humerus: int, p_WGH: np.ndarray) -> np.ndarray:
