@@ -185,12 +185,15 @@ class OneStepPrediction:
         v0: (nv,) the next velocities with all activations zero.
         P: (nv, S) their change per unit activation of each segment: v⁺ = v0 + P a.
         landmark_jacobians: tracked landmark name -> (3, nv) translational Jacobian J (ṗ = J v).
+        landmark_velocity_targets: tracked landmark name -> (3,) the velocity the QP asks of it after the
+            step (its tracking target), world [m/s].
     """
 
     v: np.ndarray
     v0: np.ndarray
     P: np.ndarray
     landmark_jacobians: dict[str, np.ndarray]
+    landmark_velocity_targets: dict[str, np.ndarray]
 
 
 class InverseDynamicsController(LeafSystem):
@@ -398,8 +401,9 @@ class InverseDynamicsController(LeafSystem):
         analyses of what any activation could do (``tools/hold_capacity.py``: a bounded least squares
         over a ∈ [0, 1]); the ``predicted_velocities`` port gives v0 + P a for the activations chosen."""
         v, _, v0, P = self._predict(context)
-        _, J_all = self._landmarks_now()
-        return OneStepPrediction(v, v0, P, {name: J_all[k] for k, name in enumerate(self._frames)})
+        _, _, J_all, v_star = self._landmark_targets(context, v)
+        return OneStepPrediction(v, v0, P, {name: J_all[k] for k, name in enumerate(self._frames)},
+                                 {name: v_star[k] for k, name in enumerate(self._frames)})
 
     def _landmarks_now(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """Positions (L, 3) and (3, nv) Jacobians of the tracked landmarks at the private plant context,
@@ -489,20 +493,7 @@ class InverseDynamicsController(LeafSystem):
         pc, h = self._plant_context, self._h
 
         # landmark tracking
-        p_target = self._p_port.Eval(context).reshape(-1, 3)
-        v_target = self._v_port.Eval(context).reshape(-1, 3)
-        a_target = (self._a_port.Eval(context).reshape(-1, 3) if self._a_port.HasValue(context)
-                    else np.zeros_like(p_target))
-        p_now, J_all = self._landmarks_now()
-        if self._settings.tracking == "chase":
-            v_star = landmark_velocity_targets(p_target, v_target, p_now, self._settings.chase_time)
-        else:
-            v_now = np.array([J @ v for J in J_all])
-            w = 2 * np.pi * self._settings.pd_frequency_hz
-            kp, kd = w * w, 2 * self._settings.pd_damping_ratio * w
-            e_p = _clip_norm(p_target - p_now, self._settings.pd_max_position_error)
-            e_v = _clip_norm(v_target - v_now, self._settings.pd_max_velocity_error)
-            v_star = v_now + h * (a_target + kd * e_v + kp * e_p)
+        p_target, p_now, J_all, v_star = self._landmark_targets(context, v)
         JP, r = [], []
         for k, J in enumerate(J_all):
             if self._weights[k] == 0:
@@ -543,6 +534,26 @@ class InverseDynamicsController(LeafSystem):
         a = a_prev if failed else np.clip(a, 0.0, 1.0)
         jrf = jrf_affine[0] + jrf_affine[1] @ a if jrf_affine is not None else np.zeros(3)
         return ControlResult(a, failed, solve_time, np.linalg.norm(p_target - p_now, axis=1), jrf, t, v0 + P @ a)
+
+    def _landmark_targets(self, context: Context, v: np.ndarray):
+        """(p_target (L, 3), p_now (L, 3), the (3, nv) Jacobians, v_star (L, 3)): the tracked landmarks'
+        targets and positions now [m], and the velocities the QP asks of them after the step [m/s]
+        (``ControllerSettings.tracking``). Needs the private plant context at the input state (``_predict``)."""
+        p_target = self._p_port.Eval(context).reshape(-1, 3)
+        v_target = self._v_port.Eval(context).reshape(-1, 3)
+        a_target = (self._a_port.Eval(context).reshape(-1, 3) if self._a_port.HasValue(context)
+                    else np.zeros_like(p_target))
+        p_now, J_all = self._landmarks_now()
+        if self._settings.tracking == "chase":
+            v_star = landmark_velocity_targets(p_target, v_target, p_now, self._settings.chase_time)
+        else:
+            v_now = np.array([J @ v for J in J_all])
+            w = 2 * np.pi * self._settings.pd_frequency_hz
+            kp, kd = w * w, 2 * self._settings.pd_damping_ratio * w
+            e_p = _clip_norm(p_target - p_now, self._settings.pd_max_position_error)
+            e_v = _clip_norm(v_target - v_now, self._settings.pd_max_velocity_error)
+            v_star = v_now + self._h * (a_target + kd * e_v + kp * e_p)
+        return p_target, p_now, J_all, v_star
 
     def _contact_terms(self, context: Context, v: np.ndarray) -> list[tuple[np.ndarray, float]]:
         """Per scapulothoracic contact of the last step: its normal row ``g`` (separation velocity

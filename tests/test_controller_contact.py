@@ -102,7 +102,8 @@ def test_predicted_velocity_matches_the_sap_step_in_contact(v0):
 
 def test_one_step_prediction_is_the_qps_model_of_the_step():
     """v0 + P a at the QP's own activations is its predicted_velocities; the landmark row J (v0 + P a) is
-    the ball's vertical velocity; and one unit of the depressor pulls the ball down (P < 0)."""
+    the ball's vertical velocity; one unit of the depressor pulls the ball down (P < 0); and the landmark's
+    velocity target is the one the QP meets."""
     diagram, plant, controller = build(RADIUS - 1e-3)
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -121,3 +122,10 @@ def test_one_step_prediction_is_the_qps_model_of_the_step():
     J = prediction.landmark_jacobians["centre"]
     assert J.shape == (3, 1) and J[1, 0] == pytest.approx(1.0)
     assert prediction.P.shape == (1, 1) and prediction.P[0, 0] < 0
+    # the target it tracks: the QP (one muscle, a nearly free activation) meets it after the step, which the
+    # velocity with the muscle off does not
+    v_star = prediction.landmark_velocity_targets["centre"]
+    miss = np.linalg.norm(J @ predicted - v_star)
+    assert np.linalg.norm(v_star) > 1e-3  # m/s: a real target (0.007 here)
+    assert miss < 0.2 * np.linalg.norm(J @ prediction.v0 - v_star)  # measured 3.3e-4 against 3.3e-3 m/s
+

@@ -12,9 +12,15 @@ A residual well above zero means no activation pattern can hold that group in on
 the muscles' directions (the membranes' current geometry) cannot balance the loads, whatever the
 controller's weights.
 
+With ``--follow`` the landmarks are asked for the velocities the controller tracks instead of rest
+(``OneStepPrediction.landmark_velocity_targets``: the target's velocity plus its error feedback), so a
+residual says that no activation could keep that group on its target in the next step. ``--motion`` runs
+the scenario on a motion-capture trial (as ``shoulder-drake run --motion``).
+
 Usage::
 
     python tools/hold_capacity.py [--scenario ssp-ssc] [--time 0.0] [--resolution default]
+                                  [--motion FILE.trc] [--follow]
 
 Measured (2026-12-12, default model, 6 x 6 mesh (the default then), initial state):
 
@@ -30,6 +36,18 @@ ssp-ssc        EM 1.5 mm/s (lat 1.0)  as ssp                          as ssp
 At the 9 x 17 mesh (the default since 2026-12-18), humerus alone: ssp every muscle at 0.07-0.22, residual
 0; ssp-ssc latissimus 0.99, teres major 0.91, deltoid anterior 0.72, residual 0. All: EM 1.1 mm/s (ssp),
 3.4 mm/s (ssp-ssc).
+
+On the real flexion trial (2026-12-18, 9 x 17, ``--scenario intact --motion
+../shared/reference/seth2019/motion/FLX01.trc --follow``), miss of the target velocity, best a (a = 0):
+
+* 1.7 s (80°): AC 19.6 (40.9), AA 26.8 (43.9), AI 15.2 (46.8) mm/s, with the upper trapezius, the lower
+  serratus anterior, the levator scapulae and four more at 1.0;
+* 1.9 s (95°): AC 30.7 (53.8), AA 36.3 (53.3), AI 29.6 (48.5) mm/s, with the upper and middle trapezius,
+  the lower serratus anterior, the levator scapulae and three more at 1.0.
+
+On the synthetic flexion at 1.45 s (83°; ``--scenario intact --time 1.45 --follow``) the girdle misses by
+1.3-2.2 mm/s (13.6-48.5 with no activation). So on the trial no activation could keep the girdle on its path: the run's girdle drift from ~75°
+(README) is a limit of the muscles, not of the controller's weights.
 """
 
 from __future__ import annotations
@@ -54,14 +72,17 @@ GROUPS = {
 }
 
 
-def best_hold(prediction, names: tuple[str, ...]):
-    """The activations in [0, 1] that bring the named landmarks closest to rest after one step.
+def best_hold(prediction, names: tuple[str, ...], follow: bool = False):
+    """The activations in [0, 1] that bring the named landmarks closest to rest after one step, or with
+    ``follow`` closest to the velocities the controller asks of them (its tracking targets).
 
     Returns:
         (a, residual (len(names), 3) m/s, zero-activation velocities (len(names), 3) m/s).
     """
     J = np.vstack([prediction.landmark_jacobians[n] for n in names])
-    A, b = J @ prediction.P, -J @ prediction.v0
+    wanted = (np.concatenate([prediction.landmark_velocity_targets[n] for n in names]) if follow
+              else np.zeros(J.shape[0]))
+    A, b = J @ prediction.P, wanted - J @ prediction.v0
     a = lsq_linear(A, b, bounds=(0.0, 1.0)).x
     return a, (A @ a - b).reshape(-1, 3), (-b).reshape(-1, 3)
 
@@ -71,8 +92,17 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="ssp-ssc", help="a study scenario name")
     parser.add_argument("--time", type=float, default=0.0, help="simulate to this time first (s)")
     parser.add_argument("--resolution", default="default", help="'default', 'test' or NxM (nodes across x along)")
+    parser.add_argument("--motion", default=None, help="a motion-capture .trc file to track (as `shoulder-drake run "
+                                                      "--motion`; interior marker gaps interpolated)")
+    parser.add_argument("--follow", action="store_true",
+                        help="ask for the landmark velocities the controller tracks, not for rest")
     args = parser.parse_args(argv)
-    sd = build_scenario_diagram(Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution)))
+    scenario = Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution))
+    if args.motion:
+        if not Path(args.motion).is_file():
+            parser.error(f"--motion: no file {args.motion}")
+        scenario = scenario.replace(motion=Path(args.motion), motion_gaps="interpolate")
+    sd = build_scenario_diagram(scenario)
     context = sd.create_initial_context()
     if args.time > 0:
 
@@ -82,11 +112,12 @@ def main(argv=None) -> int:
     controller = sd.controller
     prediction = controller.one_step_prediction(controller.GetMyContextFromRoot(context))
     segments = sd.muscles.segment_names
+    aim = "its miss of the controller's target velocity" if args.follow else "landmark velocity after it"
     print(f"{args.scenario} at t = {args.time:g} s: one step ({sd.model.plant.time_step() * 1e3:g} ms), "
-          f"landmark velocity after it (mm/s), best a in [0, 1] vs a = 0")
+          f"{aim} (mm/s), best a in [0, 1] vs a = 0")
     for group, names in GROUPS.items():
-        a, residual, free = best_hold(prediction, names)
-        print(f"  hold {group:8s}: " + "  ".join(
+        a, residual, free = best_hold(prediction, names, follow=args.follow)
+        print(f"  {'follow' if args.follow else 'hold'} {group:8s}: " + "  ".join(
             f"{n} {np.linalg.norm(r) * 1e3:5.2f} ({np.linalg.norm(f) * 1e3:5.1f})" for n, r, f in zip(names, residual, free)))
         used = sorted(zip(a, segments), reverse=True)
         print("      a: " + " ".join(f"{s}={x:.2f}" for x, s in used if x > 0.01))
