@@ -766,7 +766,7 @@ class MembraneLoads:
         contact_pair: (C,) their index among the model's wrap pairs.
         contact_point: (C, 3) application points (the contact nodes) [m].
         contact_force: (C, 3) force ON THE SURFACE [N] (activation-independent at fixed state).
-        contact_normal: (C, 3) the surfaces' outward unit normals at the contact nodes.
+        contact_normal: (C, 3) the surfaces' outward unit normals at the contact nodes, world.
         contact_active_normal: (C,) -n . g_act: the normal force per unit activation of its segment with
             which the membrane's elements press the contact node onto its surface at this shape [N]
             (g_act the node's elastic force per unit activation; negative where activation would lift
@@ -895,7 +895,8 @@ def wrap_reaction_split(model: MembraneModel, loads: MembraneLoads, activation: 
     t_act = np.bincount(loads.attached_segment, np.linalg.norm(loads.attached_active, axis=1),
                         minlength=model.n_segments)
     passive, active = wrap_reactions_per_activation(loads.contact_force, loads.contact_normal,
-                                                    loads.contact_active_normal, seg, activation, t_act)
+                                                    loads.contact_active_normal, seg, loads.contact_node,
+                                                    activation, t_act)
     return seg, passive, active
 
 

@@ -396,8 +396,9 @@ class InverseDynamicsController(LeafSystem):
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(new)
 
     def one_step_prediction(self, context: Context) -> "OneStepPrediction":
-        """The QP's model of the next plant step at the state in ``context``: v⁺ = v0 + P a, and the
-        tracked landmarks' Jacobians, so that a landmark's next velocity is ``J @ (v0 + P @ a)``. For
+        """The QP's model of the next plant step at the state in ``context``: v⁺ = v0 + P a, the
+        tracked landmarks' Jacobians, so that a landmark's next velocity is ``J @ (v0 + P @ a)``, and the
+        velocities the QP asks of them (its tracking targets, world, m/s). For
         analyses of what any activation could do (``tools/hold_capacity.py``: a bounded least squares
         over a ∈ [0, 1]); the ``predicted_velocities`` port gives v0 + P a for the activations chosen."""
         v, _, v0, P = self._predict(context)

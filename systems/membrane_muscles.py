@@ -88,8 +88,8 @@ class MembraneMuscles(LeafSystem):
         wrap_reactions_follow_activation: in the basis (and so in the forces), each wrap contact's
             reaction on its bone has a part per unit activation of its segment: the normal part of the
             contact node's elastic force per unit activation at the current shape, which the surface
-            balances in quasi-static contact (a frictionless wrap presses in proportion to the tension
-            over it, so raising a muscle's activation raises its wrap reaction at once). At the activations
+            balances in quasi-static contact, so raising a muscle's activation raises its wrap reactions
+            at once (a node on two surfaces shares it between them). At the activations
             the membranes were stepped with, the reactions are exactly the membranes' penalty reactions
             (:func:`shoulder_drake.muscle_basis.wrap_reactions_per_activation`). False: the reactions are
             passive (fixed at the state), the exact split of the forces at a fixed state.

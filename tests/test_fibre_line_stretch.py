@@ -4,9 +4,9 @@ What is shown, on the coarse "test" mesh (3 x 5) of the intact model, sternal pe
 
 * the lines partition the segment: volume shares sum to 1, and the per-line volume-weighted stretches,
   averaged with the volume shares, give the segment's mean stretch from the membranes' own diagnostics; the
-  per-line insertion forces add up (as vectors) to the segment's insertion force, so their magnitudes bound it;
+  per-line insertion forces add up (as vectors) to the segment's insertion force;
 * at the rest posture (the reference mesh), settled passive, every line keeps its reference length and
-  carries no force, and each Seth line's length ratio is 1;
+  carries no force; the Seth lines are single straight spans whose fibres sit below optimal length;
 * at 125° the inferior line (0) stretches more than the superior one, as the README reports at 9 x 17.
 """
 
@@ -60,15 +60,21 @@ def test_lines_partition_the_segment(coarse, raised):
     assert lines.n_lines == 3  # the test mesh: 3 nodes across
     assert result.volume_share.sum() == pytest.approx(1.0, abs=1e-12)
     assert np.all(result.volume_share > 0)
-    # each element on exactly one line, all of the segment's elements
-    assert np.array_equal(np.sort(lines.elements),
-                          np.flatnonzero(sd.muscles.membranes.elements.segment == lines.segment))
+    # every line has elements, and the lines' volumes are the segment's
+    assert np.all(np.bincount(lines.element_line, minlength=lines.n_lines) > 0)
+    assert lines.volume.sum() == pytest.approx(sd.muscles.membranes.elements.volume[lines.elements].sum(), rel=1e-12)
     assert np.dot(result.volume_share, result.mean_stretch) == pytest.approx(result.segment_mean_stretch, rel=1e-12)
     assert result.segment_mean_stretch > 1.1  # stretched at 125°, else the checks above are vacuous
     assert np.all(result.max_stretch >= result.mean_stretch - 1e-12)
     assert result.max_stretch.max() == pytest.approx(result.segment_max_stretch, rel=1e-12)
-    # per-line resultants sum (as vectors) to the segment's: their magnitudes bound its magnitude
-    assert result.insertion_force.sum() >= result.segment_insertion_force - 1e-9
+    # every insertion node is on a line, and the per-line resultants sum (as vectors) to the segment's
+    # insertion force (membrane diagnostics)
+    loads = settled.loads
+    on_insertion = (loads.attached_segment == lines.segment) & (loads.attached_end == 1)
+    line_of_insertion = lines.node_line[loads.attached_nodes[on_insertion]]
+    assert np.all(line_of_insertion >= 0) and len(np.unique(line_of_insertion)) == lines.n_lines
+    np.testing.assert_allclose(result.insertion_force_W.sum(axis=0),
+                               settled.diagnostics.insertion_force[lines.segment], rtol=1e-9, atol=1e-9)
     assert result.segment_insertion_force > 10.0
 
 

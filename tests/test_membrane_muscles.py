@@ -425,13 +425,13 @@ def test_wrap_reactions_follow_the_activation(skeleton, coarse):
     # the activations the membranes were stepped with (the last update's): the same total forces
     a_prev = np.asarray(follow.system.GetInputPort("activations").Eval(follow.context))
     np.testing.assert_allclose(b_follow.forces(a_prev), b_exact.forces(a_prev), rtol=1e-9, atol=1e-9)
-    # elsewhere the wrap reactions follow the tension: the totals differ, by the wrap reactions only
+    # elsewhere the wrap reactions follow the activation: the totals differ, by the wrap reactions only
     a_new = np.clip(a_prev + 0.3, 0, 1)
     d_follow = b_follow.forces(a_new) - b_follow.forces(a_prev)
     d_exact = b_exact.forces(a_new) - b_exact.forces(a_prev)
     surfaces_on = np.unique(coarse.surface_body)
     cols = [k for k, b in enumerate(coarse.body_indices) if b in surfaces_on]
-    assert np.abs(d_follow - d_exact)[cols].max() > 1.0  # N: the reactions grew with the tension
+    assert np.abs(d_follow - d_exact)[cols].max() > 1.0  # N: the reactions grew with the activation
     others = [k for k in range(len(coarse.body_indices)) if k not in cols]
     np.testing.assert_allclose(d_follow[others], d_exact[others], atol=1e-9)
 
@@ -449,7 +449,7 @@ def test_wrap_reactions_per_activation_push_balance_and_stay_within_the_end_forc
     a = rng.random(S)
     t_act = rng.random(S) * 400.0
     t_act[0] = 1.0  # a segment whose contacts would exceed its end forces: scaled down
-    passive, active = wrap_reactions_per_activation(f, n, fa, seg, a, t_act)
+    passive, active = wrap_reactions_per_activation(f, n, fa, seg, np.arange(C), a, t_act)
     # exact at the activations the membranes were stepped with
     np.testing.assert_allclose(passive + a[seg][:, None] * active, f, rtol=0, atol=1e-12)
     # a unit of activation pushes each contact onto its surface (reaction along -n), never pulls
@@ -465,3 +465,34 @@ def test_wrap_reactions_per_activation_push_balance_and_stay_within_the_end_forc
     assert not within[0] and within.sum() >= 3
     ok = within[seg]
     np.testing.assert_allclose(-along[ok], np.maximum(fa, 0)[ok], rtol=1e-12)
+    np.testing.assert_allclose(resultant[~within], t_act[~within], rtol=1e-12)  # scaled down to the bound
+
+
+def test_a_node_on_two_surfaces_shares_its_push_between_them():
+    from shoulder_drake.muscle_basis import wrap_reactions_per_activation
+
+    n1 = np.array([0.0, 1.0, 0.0])
+    n2 = np.array([np.sin(np.pi / 3), np.cos(np.pi / 3), 0.0])  # 60 deg apart
+    N = np.array([n1, n2])
+    # the node's elastic force per unit activation held by both surfaces with multipliers 2 and 3 N
+    g = -(2.0 * n1 + 3.0 * n2)
+    an = -N @ g  # what each contact alone would take: 3.5 and 4 N, 7.5 N in all against 5 N
+    f = -np.array([[1.0], [1.0]]) * N
+    big = np.array([1e6])
+    _, active = wrap_reactions_per_activation(f, N, an, np.array([0, 0]), np.array([7, 7]), np.array([0.2]), big)
+    np.testing.assert_allclose(active, -np.array([[2.0], [3.0]]) * N, atol=1e-12)
+    np.testing.assert_allclose(active.sum(axis=0), g, atol=1e-12)  # the node's force, once
+    # one normal twice: the push once, half on each
+    _, twice = wrap_reactions_per_activation(f, np.array([n1, n1]), np.array([4.0, 4.0]), np.array([0, 0]),
+                                             np.array([7, 7]), np.array([0.2]), big)
+    np.testing.assert_allclose(twice.sum(axis=0), -4.0 * n1, atol=1e-12)
+    # where sharing would make one surface pull, the other takes the push alone
+    g_side = -5.0 * n2 + 1.0 * n1  # pulls away from surface 1
+    an_side = -N @ g_side
+    _, alone = wrap_reactions_per_activation(f, N, an_side, np.array([0, 0]), np.array([7, 7]),
+                                             np.array([0.2]), big)
+    np.testing.assert_allclose(alone[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(alone[1], -max(an_side[1], 0.0) * n2, atol=1e-12)
+    # separate nodes are not shared
+    _, apart = wrap_reactions_per_activation(f, N, an, np.array([0, 0]), np.array([7, 8]), np.array([0.2]), big)
+    np.testing.assert_allclose(apart, -an[:, None] * N, atol=1e-12)

@@ -94,7 +94,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from muscle_moment_arms import SETTLE_MAX_STEPS, seth_length, seth_lines, settle_membranes  # noqa: E402
+from muscle_moment_arms import (  # noqa: E402
+    SETTLE_MAX_STEPS, SettledMembranes, seth_length, seth_lines, settle_membranes,
+)
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
 from shoulder_drake.membrane_fem import fibre_stretch  # noqa: E402
 from shoulder_drake.paths import REFERENCE_ENV, data_file, project_root, reference_dir  # noqa: E402
@@ -104,6 +106,8 @@ from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 DEFAULT_SEGMENT = "pectoralis_major_sternal"
 #: Humerothoracic elevations [deg] of the README's comparison (17.5° = the rest posture).
 DEFAULT_ELEVATIONS = (17.5, 100.0, 125.0, 145.0)
+
+
 @dataclass(frozen=True)
 class FibreLines:
     """Where one segment's fibre lines are in the assembled membrane model.
@@ -178,6 +182,8 @@ class LineStretch:
         mean_stretch: (n_across,) volume-weighted mean element fibre stretch of each line [-].
         max_stretch: (n_across,) largest element fibre stretch of each line [-].
         n_contacts: (n_across,) active (node, surface) wrap contacts of each line's nodes, any surface.
+        insertion_force_W: (n_across, 3) resultant elastic force on each line's insertion nodes at the
+            settling activation, world [N].
         insertion_force: (n_across,) |resultant elastic force on the line's insertion nodes| at the settling
             activation [N].
         volume_share: (n_across,) the line's share of the segment's volume [-].
@@ -191,6 +197,7 @@ class LineStretch:
     mean_stretch: np.ndarray
     max_stretch: np.ndarray
     n_contacts: np.ndarray
+    insertion_force_W: np.ndarray
     insertion_force: np.ndarray
     volume_share: np.ndarray
     segment_mean_stretch: float
@@ -218,7 +225,8 @@ def line_stretch_at(membranes, lines: FibreLines, settled: SettledMembranes) -> 
     d = settled.diagnostics
     return LineStretch(
         length_ratio=line_lengths(p_WN, lines.grid) / lines.rest_length, mean_stretch=mean, max_stretch=largest,
-        n_contacts=contacts, insertion_force=np.linalg.norm(f_line_W, axis=1), volume_share=lines.volume_share,
+        n_contacts=contacts, insertion_force_W=f_line_W, insertion_force=np.linalg.norm(f_line_W, axis=1),
+        volume_share=lines.volume_share,
         segment_mean_stretch=float(d.mean_stretch[lines.segment]),
         segment_max_stretch=float(d.max_stretch[lines.segment]),
         segment_insertion_force=float(np.linalg.norm(d.insertion_force[lines.segment])),

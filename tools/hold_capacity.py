@@ -46,8 +46,9 @@ On the real flexion trial (2026-12-18, 9 x 17, ``--scenario intact --motion
   the lower serratus anterior, the levator scapulae and three more at 1.0.
 
 On the synthetic flexion at 1.45 s (83°; ``--scenario intact --time 1.45 --follow``) the girdle misses by
-1.3-2.2 mm/s (13.6-48.5 with no activation). So on the trial no activation could keep the girdle on its path: the run's girdle drift from ~75°
-(README) is a limit of the muscles, not of the controller's weights.
+1.3-2.2 mm/s (13.6-48.5 with no activation). So on the trial no activation could keep the girdle on its
+path: the run's girdle drift from ~75° (README) is a limit of the muscles, not of the controller's
+weights.
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ def best_hold(prediction, names: tuple[str, ...], follow: bool = False):
     ``follow`` closest to the velocities the controller asks of them (its tracking targets).
 
     Returns:
-        (a, residual (len(names), 3) m/s, zero-activation velocities (len(names), 3) m/s).
+        (a, residual (len(names), 3) m/s, the same at zero activation (len(names), 3) m/s): the landmark
+        velocities after the step, or with ``follow`` their miss of the targets.
     """
     J = np.vstack([prediction.landmark_jacobians[n] for n in names])
     wanted = (np.concatenate([prediction.landmark_velocity_targets[n] for n in names]) if follow

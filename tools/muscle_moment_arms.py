@@ -107,7 +107,7 @@ def seth_length(lines, names, pose_of) -> float:
     return total / weight
 
 
-#: Settling limits of :func:`muscle_moment_arms.settled_loads`: at most 400 steps of 1 ms, quiet below 1e-5 m/s.
+#: Settling limits of :func:`settle_membranes`: at most 400 steps of 1 ms, quiet below 1e-5 m/s.
 SETTLE_MAX_STEPS, SETTLE_SPEED = 400, 1e-5
 
 
