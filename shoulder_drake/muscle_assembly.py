@@ -48,8 +48,8 @@ DESIGN_DEFAULT_THICKNESS = 0.01
 #: Default membrane mesh (nodes across the width, nodes from origin to insertion): the coarsest of the
 #: sequence 5 x 9, 9 x 17, 17 x 33 (element size halved each time) whose intact study run agrees with the
 #: next finer one (README, "mesh convergence", 2026-12-18): a stable joint over the whole tracked raise at
-#: both 9 x 17 and 17 x 33 (unstable: 5 x 9 over 18-26 and 33-83 deg, 6 x 6 over 18-29 and 33-72),
-#: |JRF| within 5 %BW of 17 x 33 on average over 20-90 deg (9 at most), ROM 127.4 against 123.0 deg
+#: both 9 x 17 and 17 x 33 (unstable: 5 x 9 over 18-26 and 33-83 deg, 6 x 6 over 18-26 and 33-49),
+#: |JRF| within 5 %BW of 17 x 33 on average over 20-90 deg (9 at most), ROM 128.4 against 127.8 deg
 #: (re-measured after the contact-by-contact wrap split, 2026-12-18; with the tension split before it
 #: 5 x 9 / 6 x 6 unstable over 38-80 / 18-81 deg, |JRF| 6 (16) %BW). A numerical choice, made on the
 #: intact model only.

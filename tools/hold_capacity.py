@@ -40,13 +40,13 @@ At the 9 x 17 mesh (the default since 2026-12-18), humerus alone: ssp every musc
 On the real flexion trial (2026-12-18, 9 x 17, ``--scenario intact --motion
 ../shared/reference/seth2019/motion/FLX01.trc --follow``), miss of the target velocity, best a (a = 0):
 
-* 1.7 s (80°): AC 19.6 (40.9), AA 26.8 (43.9), AI 15.2 (46.8) mm/s, with the upper trapezius, the lower
+* 1.7 s (80°): AC 19.6 (40.9), AA 26.8 (44.0), AI 15.3 (46.9) mm/s, with the upper trapezius, the lower
   serratus anterior, the levator scapulae and four more at 1.0;
-* 1.9 s (95°): AC 30.7 (53.8), AA 36.3 (53.3), AI 29.6 (48.5) mm/s, with the upper and middle trapezius,
+* 1.9 s (95°): AC 30.8 (53.9), AA 36.5 (53.6), AI 29.7 (48.6) mm/s, with the upper and middle trapezius,
   the lower serratus anterior, the levator scapulae and three more at 1.0.
 
 On the synthetic flexion at 1.45 s (83°; ``--scenario intact --time 1.45 --follow``) the girdle misses by
-1.3-2.2 mm/s (13.6-48.5 with no activation). So on the trial no activation could keep the girdle on its
+1.3-2.3 mm/s (13.6-48.2 with no activation). So on the trial no activation could keep the girdle on its
 path: the run's girdle drift from ~75° (README) is a limit of the muscles, not of the controller's
 weights.
 """
