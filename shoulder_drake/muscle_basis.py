@@ -109,8 +109,8 @@ def wrap_reactions_per_activation(contact_force: np.ndarray, contact_normal: np.
     seg = np.asarray(segment, dtype=int)
     t_act = np.asarray(tension_active, float)
     a = np.broadcast_to(np.asarray(activations, float), t_act.shape)
-    push = np.maximum(np.asarray(active_normal, float), 0.0)
-    push[:] = _shared_push(np.asarray(node, dtype=int), n, np.asarray(active_normal, float), push)
+    active_normal = np.asarray(active_normal, float)
+    push = _shared_push(np.asarray(node, dtype=int), n, active_normal, np.maximum(active_normal, 0.0))
     active = -push[:, None] * n
     resultant = np.linalg.norm(np.stack([np.bincount(seg, active[:, k], minlength=len(t_act))
                                          for k in range(3)], axis=1), axis=1)

@@ -82,9 +82,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import re
 import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,11 +93,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from muscle_moment_arms import (  # noqa: E402
-    SETTLE_MAX_STEPS, SettledMembranes, seth_length, seth_lines, settle_membranes,
+    SETTLE_MAX_STEPS, SettledMembranes, seth_groupings, seth_length, seth_lines, settle_membranes,
 )
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
 from shoulder_drake.membrane_fem import fibre_stretch  # noqa: E402
-from shoulder_drake.paths import REFERENCE_ENV, data_file, project_root, reference_dir  # noqa: E402
+from shoulder_drake.paths import REFERENCE_ENV, project_root, reference_dir  # noqa: E402
 from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
 #: The segment the tool was written for (README: its passive stretch against Seth's).
@@ -236,13 +234,12 @@ def line_stretch_at(membranes, lines: FibreLines, settled: SettledMembranes) -> 
 # ---- the Seth 2019 lines -------------------------------------------------------------------------------------
 
 def seth_grouping(segment_name: str) -> list[str]:
-    """Names of the Seth 2019 lines segment ``segment_name`` replaces (``[segments.sources] grouping`` of
-    ``sdf/muscles.toml``, read as ``tools/muscle_moment_arms.py`` reads it)."""
-    for segment in tomllib.loads(data_file("muscles.toml").read_text())["segments"]:
-        if segment["name"] == segment_name:
-            found = re.search(r"Seth lines ([A-Za-z_, ]+);", segment["sources"]["grouping"])
-            return found.group(1).split(", ") if found else []
-    raise ValueError(f"segment {segment_name!r} is not in sdf/muscles.toml")
+    """Names of the Seth 2019 lines segment ``segment_name`` replaces
+    (:func:`muscle_moment_arms.seth_groupings`)."""
+    groupings = seth_groupings()
+    if segment_name not in groupings:
+        raise ValueError(f"segment {segment_name!r} is not in sdf/muscles.toml")
+    return groupings[segment_name]
 
 
 def seth_fibre_parameters(reference: Path) -> dict[str, tuple[float, float]]:

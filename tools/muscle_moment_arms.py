@@ -159,6 +159,15 @@ def settle_membranes(sd, q: np.ndarray, activation: float) -> SettledMembranes:
                             float(np.linalg.norm(state.v, axis=1).max(initial=0.0)))
 
 
+def seth_groupings(segments: list[dict] | None = None) -> dict[str, list[str]]:
+    """Segment name -> the Seth 2019 lines it replaces (``[segments.sources] grouping`` of ``sdf/muscles.toml``,
+    its "Seth lines A, B;" part; empty where it names none). ``segments``: the file's segment tables, if read."""
+    if segments is None:
+        segments = tomllib.loads(data_file("muscles.toml").read_text())["segments"]
+    found = {s["name"]: re.search(r"Seth lines ([A-Za-z_, ]+);", s["sources"]["grouping"]) for s in segments}
+    return {name: m.group(1).split(", ") if m else [] for name, m in found.items()}
+
+
 def settled_loads(sd, q, activation):
     """Membrane loads and diagnostics at joint positions q, settled under one activation for every segment
     (:func:`settle_membranes`): (plant context, loads, diagnostics)."""
@@ -207,8 +216,7 @@ def main(argv=None) -> int:
         return 2
     lines = seth_lines(reference)
     segments = tomllib.loads(data_file("muscles.toml").read_text())["segments"]
-    grouping = {s["name"]: re.search(r"Seth lines ([A-Za-z_, ]+);", s["sources"]["grouping"]).group(1).split(", ")
-                for s in segments}
+    grouping = seth_groupings(segments)
     fmax = {s["name"]: s["max_isometric_force"] for s in segments}
 
     resolution = parse_resolution(args.resolution)
