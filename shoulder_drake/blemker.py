@@ -53,6 +53,7 @@ activation a.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -98,6 +99,12 @@ class BlemkerParameters:
     p1: ArrayLike = P1
     p2: ArrayLike = P2
 
+    @cached_property
+    def passive_coefficients(self) -> PassiveCoefficients:
+        """The derived coefficients of the passive curve (:func:`passive_coefficients`), computed once:
+        the parameters are frozen, and the fibre law evaluates them at every call in the hot path."""
+        return _compute_passive_coefficients(self)
+
     def __post_init__(self) -> None:
         for name in ("sigma_max", "lambda_ofl", "lambda_star", "p2"):
             value = np.asarray(getattr(self, name), dtype=float)
@@ -130,8 +137,12 @@ def passive_coefficients(params: BlemkerParameters) -> PassiveCoefficients:
         params: fibre-law parameters.
 
     Returns:
-        The coefficients, as arrays broadcast from the parameters.
+        The coefficients, as arrays broadcast from the parameters (computed once per parameter set).
     """
+    return params.passive_coefficients
+
+
+def _compute_passive_coefficients(params: BlemkerParameters) -> PassiveCoefficients:
     lofl = np.asarray(params.lambda_ofl, dtype=float)
     lstar_eff = np.maximum(np.asarray(params.lambda_star, dtype=float), lofl)
     r_star = lstar_eff / lofl
@@ -264,25 +275,36 @@ class FibreEnergy:
 
 
 def fibre_energy(lam: ArrayLike, params: BlemkerParameters = BlemkerParameters(),
-                 with_energy: bool = True) -> FibreEnergy:
+                 with_energy: bool = True, parts: str = "both") -> FibreEnergy:
     """Fibre energy per reference volume and its derivatives at the stretches ``lam``.
 
     Args:
         lam: fibre stretch lambda = |F a0| [-], any shape.
         params: fibre-law parameters (scalars or arrays broadcastable to ``lam``).
         with_energy: False skips W itself (w_p, w_a are then zeros), for the hot path.
+        parts: "both", "passive" or "active": the part left out is returned as zeros (the membranes'
+            fibre lines take the passive part at an element's own stretch and the active part at its
+            line's mean stretch).
 
     Returns:
         :class:`FibreEnergy` with arrays shaped like ``lam`` (broadcast with the parameters).
     """
+    if parts not in ("both", "passive", "active"):
+        raise ValueError(f"parts must be 'both', 'passive' or 'active', got {parts!r}")
     lam = np.asarray(lam, dtype=float)
     sigma = np.asarray(params.sigma_max, dtype=float)
     lofl = np.asarray(params.lambda_ofl, dtype=float)
     r = lam / lofl
-    f_p, s_p, i_p = _passive(lam, params, with_energy)
-    f_a = active_force_length(r)
-    s_a = active_force_length_slope(r)
-    i_a = _active_integral(r) if with_energy else np.zeros_like(r)
+    if parts == "active":
+        f_p = s_p = i_p = np.zeros_like(r)
+    else:
+        f_p, s_p, i_p = _passive(lam, params, with_energy)
+    if parts == "passive":
+        f_a = s_a = i_a = np.zeros_like(r)
+    else:
+        f_a = active_force_length(r)
+        s_a = active_force_length_slope(r)
+        i_a = _active_integral(r) if with_energy else np.zeros_like(r)
     return FibreEnergy(
         w_p=sigma * i_p,
         w_a=sigma * i_a,

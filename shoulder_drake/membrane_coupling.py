@@ -140,7 +140,7 @@ class CouplingModel:
         self._att_group = self._att_group.ravel()
 
     def attachment_stiffness(self, x: ArrayLike, activation: ArrayLike, h: float, *, stiffness: str = "psd",
-                             symmetric: bool = True) -> NDArray[np.float64]:
+                             symmetric: bool = True, line_stretch_: ArrayLike | None = None) -> NDArray[np.float64]:
         """(Na, 3, 3) stiffness K_P = −∂f_P/∂t of the elastic force f_P on each attached node P against a
         rigid translation t of all the attached nodes of P's body (the free nodes held), with the fibre
         damping folded in (``K + (beta/h) K_ax``, the PSD stiffness of the membranes' step), symmetrised.
@@ -151,12 +151,17 @@ class CouplingModel:
             h: the step [s] (for the folded damping).
             stiffness: "psd" (the membranes' step's) or "exact" (the Hessian; for checks).
             symmetric: return the symmetric part (the lines need it).
+            line_stretch_: the (E,) line-mean fibre stretch of all the elements at ``x``
+                (:func:`~shoulder_drake.membrane_fem.line_stretch`; computed when None).
         """
         m = self.model
         x = np.asarray(x, dtype=float)
         # the elements at the attachments are a subset of their fibre lines: their line-mean stretch comes
         # from the whole lines (as in membrane_loads)
-        lam_bar = line_stretch(m.elements, x)[m._att_index] if m.elements.line is not None else None
+        lam_bar = None
+        if m.elements.line is not None:
+            lam_line = line_stretch(m.elements, x) if line_stretch_ is None else np.asarray(line_stretch_, float)
+            lam_bar = lam_line[m._att_index]
         ev = evaluate(m._att_elements, x, activation, stiffness=stiffness, energy=False, axial_extra=m.beta / h,
                       line_stretch_=lam_bar)
         K = np.bincount(self._target, ev.stiffness_soa.reshape(-1)[self._gather], minlength=9 * self._Na)
@@ -164,7 +169,9 @@ class CouplingModel:
         return 0.5 * (K + K.transpose(0, 2, 1)) if symmetric else K
 
     def lines(self, x: ArrayLike, v: ArrayLike, activation: ArrayLike, h: float, *,
-              surfaces: tuple[ArrayLike, ArrayLike] | None = None, surface_velocity=None) -> CouplingLines:
+              surfaces: tuple[ArrayLike, ArrayLike] | None = None, surface_velocity=None,
+              contacts: tuple[ArrayLike, ArrayLike] | None = None,
+              line_stretch_: ArrayLike | None = None) -> CouplingLines:
         """The implicit stiffness lines of the membranes at state (x, v): from each attached node's
         :meth:`attachment_stiffness` and from each active wrap contact's penalty k (1 + tau/h) n nᵀ (on the surface's
         bone).
@@ -188,23 +195,31 @@ class CouplingModel:
             surfaces: (R_WS (S, 3, 3), p_WS (S, 3)) wrap-surface poses, for the contact lines.
             surface_velocity: callable (surface indices (C,), points (C, 3)) -> (C, 3) velocity of the
                 surfaces' bone points [m/s] (zero if None).
+            contacts: (pairs (C,), normals (C, 3)) of the wrap pairs in contact at this state (depth > 0,
+                with a normal), e.g. ``membrane_loads``' ``contact_pair`` and ``contact_normal``; found from
+                ``surfaces`` when None.
+            line_stretch_: the (E,) line-mean fibre stretch at ``x`` (computed when None).
         """
         m = self.model
         x = np.asarray(x, dtype=float)
         v = np.asarray(v, dtype=float)
         use = self._att_use
         nodes = m.attached[use]
-        K = self.attachment_stiffness(x, activation, h)[use]
+        K = self.attachment_stiffness(x, activation, h, line_stretch_=line_stretch_)[use]
         groups = [(self.attached_body[use], x[nodes], v[nodes], K, (self._att_first, self._att_group))]
         if surfaces is not None and self.surface_body is not None and len(m.pair_node):
-            R_WS, p_WS = (np.asarray(q, dtype=float) for q in surfaces)
-            depth, nrm = depth_normal(x[m.pair_node], m.pair_surface, m.surfaces, R_WS, p_WS)
-            on = np.isfinite(depth) & (depth > 0) & np.isfinite(nrm).all(axis=1)
-            on = np.flatnonzero(on & ~np.isin(self.surface_body[m.pair_surface], self.skip))
+            if contacts is None:
+                R_WS, p_WS = (np.asarray(q, dtype=float) for q in surfaces)
+                depth, nrm = depth_normal(x[m.pair_node], m.pair_surface, m.surfaces, R_WS, p_WS)
+                pairs = np.flatnonzero(np.isfinite(depth) & (depth > 0) & np.isfinite(nrm).all(axis=1))
+                nrm = nrm[pairs]
+            else:
+                pairs, nrm = np.asarray(contacts[0], dtype=np.int64), np.asarray(contacts[1], dtype=float)
+            keep = ~np.isin(self.surface_body[m.pair_surface[pairs]], self.skip)
+            on, n = pairs[keep], nrm[keep]
             s = m.pair_surface[on]
             pts = x[m.pair_node[on]]
             vel = surface_velocity(s, pts) if surface_velocity is not None else np.zeros_like(pts)
-            n = nrm[on]
             # the contacts' dissipation k tau n.(v - v_S) acts on the bone's velocity change like a stiffness
             # k tau / h (membrane_step.build_model's contact_dissipation_time)
             Kc = (m.pair_k[on] * contact_stiffness_factor(m, h))[:, None, None] * (n[:, :, None] * n[:, None, :])

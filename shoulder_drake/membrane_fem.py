@@ -344,7 +344,7 @@ def line_coupling_stiffness(elems: MembraneElements, x: ArrayLike, activation: A
     a = _activation_per_element(elems, activation)
     lam = fibre_stretch(elems, x)
     lam_bar = line_stretch(elems, x)
-    wa = fibre_energy(lam_bar, elems.blemker, with_energy=False)
+    wa = fibre_energy(lam_bar, elems.blemker, with_energy=False, parts="active")
     m = np.einsum("eik,ei->ek", x[elems.tris], elems.fibre_coef)
     u = m / np.maximum(lam, 1e-12)[:, None]
     # g_e = w_e c_i u (element e's part of d lambda_bar / dx), as rows of a sparse (E, 3N) matrix
@@ -490,13 +490,14 @@ def evaluate(elems: MembraneElements, x: ArrayLike, activation: ArrayLike | None
     if parts in ("both", "fibre"):
         lam_safe = np.maximum(lam_f, 1e-12)
         u = m / lam_safe
-        w = fibre_energy(lam_f, elems.blemker, with_energy=energy)
         if elems.line is None:
+            w = fibre_energy(lam_f, elems.blemker, with_energy=energy)
             wa, Va, Vaw = w, V0, V0
             d1_reg = d2_reg = 0.0
-        else:
+        else:  # the passive part at the element's own stretch, the active part at its line's mean stretch
+            w = fibre_energy(lam_f, elems.blemker, with_energy=energy, parts="passive")
             lam_bar = line_stretch(elems, x) if line_stretch_ is None else np.asarray(line_stretch_, float)
-            wa = fibre_energy(lam_bar, elems.blemker, with_energy=energy)
+            wa = fibre_energy(lam_bar, elems.blemker, with_energy=energy, parts="active")
             Va = elems.active_volume  # V_line w_e
             Vaw = Va * elems.line_weight  # V_line w_e^2: diagonal block of the rank-one coupling
             kappa = line_uniformity_modulus(elems.blemker)

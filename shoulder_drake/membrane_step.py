@@ -774,6 +774,9 @@ class MembraneLoads:
             so this is the part of the contact reaction that follows the activation.
         surface_force: (S, 3) resultant force on each surface [N].
         surface_moment: (S, 3) its moment about the world origin [N m].
+        line_stretch: (E,) line-mean fibre stretch of every element at this state
+            (:func:`~shoulder_drake.membrane_fem.line_stretch`; None without fibre lines), for others that
+            evaluate the same state (the coupling lines).
     """
 
     attached_nodes: NDArray[np.int64]
@@ -792,6 +795,7 @@ class MembraneLoads:
     contact_active_normal: NDArray[np.float64]
     surface_force: NDArray[np.float64]
     surface_moment: NDArray[np.float64]
+    line_stretch: NDArray[np.float64] | None = None
 
     def attached_force(self, activation: ArrayLike) -> NDArray[np.float64]:
         """Elastic force on each attached node at the given activations [N], (Na, 3)."""
@@ -864,7 +868,7 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         attached_point=state.x[A].copy(), attached_passive=f_pas, attached_active=f_act,
         attached_damping=damp, contact_node=cn, contact_surface=cs, contact_pair=np.flatnonzero(on), contact_point=cp,
         contact_force=cf, contact_normal=normal, contact_active_normal=active_normal,
-        surface_force=sf, surface_moment=sm)
+        surface_force=sf, surface_moment=sm, line_stretch=lam_line)
 
 
 def _active_node_force(model: MembraneModel, x: NDArray, nodes: NDArray, lam_line: NDArray | None) -> NDArray:

@@ -263,9 +263,11 @@ class MembraneMuscles(LeafSystem):
 
     def _calc_lines(self, context, value) -> None:
         now = self._now_cache.Eval(context)
+        loads = now.loads  # the same state: its contacts and line stretch
         lines = self._coupling.lines(
             now.state.x, now.state.v, self._held_activations(context), self._h, surfaces=(now.R_WS, now.p_WS),
-            surface_velocity=lambda s, pts: surface_point_velocity(pts, s, now.p_WS, now.w_WS, now.v_WSo))
+            surface_velocity=lambda s, pts: surface_point_velocity(pts, s, now.p_WS, now.w_WS, now.v_WSo),
+            contacts=(loads.contact_pair, loads.contact_normal), line_stretch_=loads.line_stretch)
         c = self._column_of[lines.body]
         p_BP = np.einsum("lji,lj->li", now.R_WB[c], lines.p_WP - now.p_WBo[c])  # R_WB^T (p_WP - p_WBo)
         value.set_value(replace(lines, p_BP=p_BP))

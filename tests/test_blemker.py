@@ -162,3 +162,31 @@ def test_total_curve_has_the_documented_descending_parts():
     f = lambda rr: active_force_length(rr) + passive_force_length(rr * 1.05, P)  # noqa: E731
     slope = (f(r + h) - f(r - h)) / (2 * h)
     np.testing.assert_array_equal(slope < 0, [False, True, True, False, True, False])
+
+
+@pytest.mark.parametrize("with_energy", [True, False])
+def test_passive_or_active_part_alone_is_that_part_of_both(with_energy):
+    # The membranes take the passive part at an element's stretch and the active part at its line's mean
+    # stretch: each part alone must be exactly that part of the whole law, the other part zero.
+    lam = np.linspace(0.3, 2.2, 41)  # every branch of both curves
+    params = BlemkerParameters(lambda_ofl=np.where(lam > 1.5, 1.05, 2.0))
+    both = fibre_energy(lam, params, with_energy=with_energy)
+    passive = fibre_energy(lam, params, with_energy=with_energy, parts="passive")
+    active = fibre_energy(lam, params, with_energy=with_energy, parts="active")
+    for name in ("w_p", "dw_p", "d2w_p"):
+        np.testing.assert_array_equal(getattr(passive, name), getattr(both, name))
+        np.testing.assert_array_equal(getattr(active, name), 0.0)
+    for name in ("w_a", "dw_a", "d2w_a"):
+        np.testing.assert_array_equal(getattr(active, name), getattr(both, name))
+        np.testing.assert_array_equal(getattr(passive, name), 0.0)
+    assert np.abs(both.dw_p).max() > 0 and np.abs(both.dw_a).max() > 0  # both parts present: not vacuous
+    with pytest.raises(ValueError, match="parts"):
+        fibre_energy(lam, params, parts="fibre")
+
+
+def test_passive_coefficients_are_computed_once_per_parameter_set():
+    params = BlemkerParameters(lambda_star=np.array([1.4, 1.0, 1.6]))
+    first = passive_coefficients(params)
+    assert passive_coefficients(params) is first
+    other = BlemkerParameters(lambda_star=np.array([1.4, 1.0, 1.6]), p2=7.0)
+    assert float(passive_coefficients(other).p3[0]) != pytest.approx(float(first.p3[0]))

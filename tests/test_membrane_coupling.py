@@ -333,3 +333,33 @@ def test_contact_lines_carry_the_penalty_and_its_dissipation(tau):
     assert c.sum() > 3
     expected = np.einsum("p,pi,pj->ij", model.pair_k[c] * (1 + tau / H), n[c], n[c])
     np.testing.assert_allclose(K, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+def test_lines_from_the_loads_contacts_and_line_stretch_are_the_lines_found_afresh():
+    # The system hands the lines the contacts and line stretch membrane_loads found at the same state (one
+    # depth search and one line stretch per step, not three): the lines must be the same as found afresh,
+    # on a strip pressed onto a drum on body 3 and on a skipped body.
+    from shoulder_drake.membrane_fem import line_stretch
+    from shoulder_drake.membrane_step import membrane_loads, settle
+    from shoulder_drake.wrap_surfaces import WrapSurface
+
+    surf = WrapSet.from_surfaces([WrapSurface("cylinder", (0.04, 0.05), "drum")])
+    R, p = np.eye(3)[None], np.zeros((1, 3))
+    mesh = loft_segment([[-0.1, 0.03, -0.005], [-0.1, 0.03, 0.005]], [[0.1, 0.03, -0.005], [0.1, 0.03, 0.005]],
+                        3, 16, surfaces=surf, surface_ids=[0], R_WS=R, p_WS=p)
+    model = build_model([SegmentSpec("strip", mesh, thickness=0.01, wrap_surfaces=(0,))], surf,
+                        contact_dissipation_time=1e-3)
+    a = np.array([0.5])
+    st, _ = settle(model, rest_state(model), R, p, a, max_steps=300)
+    loads = membrane_loads(model, st, R, p, a)
+    assert len(loads.contact_pair) > 3  # pressed on the drum: the contacts matter
+    np.testing.assert_array_equal(loads.line_stretch, line_stretch(model.elements, st.x))
+    body = np.where(model.attached_end == 0, 1, 2)
+    for skip in ((), (3,)):
+        coupling = CouplingModel(model, body, np.array([3]), skip_bodies=skip)
+        afresh = coupling.lines(st.x, st.v, a, H, surfaces=(R, p))
+        shared = coupling.lines(st.x, st.v, a, H, surfaces=(R, p), contacts=(loads.contact_pair, loads.contact_normal),
+                                line_stretch_=loads.line_stretch)
+        assert (3 in afresh.body) == (not skip)
+        for field in ("body", "p_WP", "e_W", "stiffness", "v_WP"):
+            np.testing.assert_array_equal(getattr(shared, field), getattr(afresh, field))
