@@ -69,9 +69,12 @@ class MembraneCoupling:
         context = plant.CreateDefaultContext()
         self._X_AW = anchor.EvalPoseInWorld(context).inverse()
         self._h = plant.time_step()
-        # how many slots of each body are active, in the context last written (skips ~1 µs status checks of
-        # every slot per step; another context is checked slot by slot)
-        self._active: tuple[int, dict[int, int]] | None = None
+        # how many slots of each body were active after the last write. Every write here leaves each body's
+        # active slots a prefix of its pool (a fresh context has all of them active), so two status checks
+        # per body at the prefix's end tell whether a context is in that state (no check of every slot, ~1600
+        # per step); a context in another state is checked slot by slot. (Not the context's id(): pydrake
+        # hands out a new Python wrapper of the same context at each call, measured.)
+        self._active: dict[int, int] | None = None
 
     @property
     def bodies(self) -> tuple[int, ...]:
@@ -82,7 +85,7 @@ class MembraneCoupling:
         for ids in self._slots.values():
             for cid in ids:
                 self._plant.SetConstraintActiveStatus(plant_context, cid, False)
-        self._active = (id(plant_context), {b: 0 for b in self._slots})
+        self._active = {b: 0 for b in self._slots}
 
     def apply(self, plant_context, lines: CouplingLines) -> None:
         """Make ``lines`` the active coupling constraints of ``plant_context`` for the next step.
@@ -93,7 +96,7 @@ class MembraneCoupling:
         plant, h = self._plant, self._h
         d0 = LEVER - h * np.einsum("lk,lk->l", lines.e_W, lines.v_WP)
         p_AQ = self._X_AW.multiply((lines.p_WP + LEVER * lines.e_W).T).T
-        known = self._active[1] if self._active is not None and self._active[0] == id(plant_context) else None
+        known = self._active
         if known is not None and not self._agrees(plant_context, known):
             known = None
         active = {}
@@ -115,13 +118,14 @@ class MembraneCoupling:
                 for cid in ids[lo:hi]:
                     plant.SetConstraintActiveStatus(plant_context, cid, len(rows) > known[b])
             active[b] = len(rows)
-        self._active = (id(plant_context), active)
+        self._active = active
         unknown = np.setdiff1d(lines.body, list(self._slots))
         if len(unknown):
             raise ValueError(f"coupling lines on bodies without constraint slots: {unknown.tolist()}")
 
     def _agrees(self, plant_context, active: dict[int, int]) -> bool:
-        """Whether the slots at the active/inactive boundary of each body are as ``active`` says."""
+        """Whether the slots at the active/inactive boundary of each body are as ``active`` says (exact for a
+        context whose active slots are a prefix of each pool, as every write here leaves them)."""
         status = self._plant.GetConstraintActiveStatus
         for b, ids in self._slots.items():
             n = active.get(b, 0)

@@ -264,6 +264,34 @@ def test_coupling_refuses_lines_on_bodies_without_enough_slots():
         coupling.apply(pc, stray)
 
 
+def test_the_active_slots_are_the_lines_count_in_every_context_written():
+    # Four slots on one bone; contexts written in turn with 3, 1, 4, 0 and 2 lines, a fresh context (all
+    # slots active by default) and one switched off by deactivate_all in between: after each apply exactly
+    # the first n slots of that context are active, whatever the other contexts were last given.
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, H)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+    body = plant.AddRigidBody("bone", SpatialInertia.SolidSphereWithMass(0.4, 0.05))
+    anchor = plant.AddRigidBody("anchor", SpatialInertia.SolidSphereWithMass(1.0, 0.05))
+    plant.WeldFrames(plant.world_frame(), anchor.body_frame())
+    slots = tuple(plant.AddDistanceConstraint(body, np.zeros(3), anchor, np.array([1.0, 0, 0]), 1.0, 1e-12, 0.0)
+                  for _ in range(4))
+    plant.Finalize()
+    diagram = builder.Build()
+    coupling = MembraneCoupling(plant, {int(body.index()): slots}, anchor)
+
+    def lines(n):
+        return CouplingLines(np.full(n, int(body.index())), np.zeros((n, 3)), np.tile([1.0, 0, 0], (n, 1)),
+                             np.full(n, 1e3), np.zeros((n, 3)), np.zeros((n, 3)))
+
+    contexts = [plant.GetMyMutableContextFromRoot(diagram.CreateDefaultContext()) for _ in range(3)]
+    coupling.deactivate_all(contexts[2])
+    for which, n in [(0, 3), (1, 3), (0, 1), (2, 1), (1, 4), (0, 4), (2, 0), (0, 0), (1, 2), (2, 2), (0, 2)]:
+        coupling.apply(contexts[which], lines(n))
+        status = [plant.GetConstraintActiveStatus(contexts[which], c) for c in slots]
+        assert status == [k < n for k in range(4)], (which, n, status)
+
+
 # ------------------------------------------------------------------------------------- the shoulder
 
 
