@@ -12,6 +12,11 @@ A residual well above zero means no activation pattern can hold that group in on
 the muscles' directions (the membranes' current geometry) cannot balance the loads, whatever the
 controller's weights.
 
+With ``--contributions`` it also prints, per muscle, what one unit of its activation does in the step to
+each humerus and girdle landmark, along that landmark's miss with all muscles off (mm/s; positive: towards
+the target, rest or with ``--follow`` the tracked velocity): which muscles can help a landmark, and which
+help one landmark only by pushing another away.
+
 With ``--follow`` the landmarks are asked for the velocities the controller tracks instead of rest
 (``OneStepPrediction.landmark_velocity_targets``: the target's velocity plus its error feedback), so a
 residual says that no activation could keep that group on its target in the next step. ``--motion`` runs
@@ -20,7 +25,7 @@ the scenario on a motion-capture trial (as ``shoulder-drake run --motion``).
 Usage::
 
     python tools/hold_capacity.py [--scenario ssp-ssc] [--time 0.0] [--resolution default]
-                                  [--motion FILE.trc] [--follow]
+                                  [--motion FILE.trc] [--follow] [--contributions]
 
 Measured (2026-12-12, default model, 6 x 6 mesh (the default then), initial state):
 
@@ -35,7 +40,13 @@ ssp-ssc        EM 1.5 mm/s (lat 1.0)  as ssp                          as ssp
 
 At the 9 x 17 mesh (the default since 2026-12-18), humerus alone: ssp every muscle at 0.07-0.22, residual
 0; ssp-ssc latissimus 0.99, teres major 0.91, deltoid anterior 0.72, residual 0. All: EM 1.1 mm/s (ssp),
-3.4 mm/s (ssp-ssc).
+3.4 mm/s (ssp-ssc). Re-measured with the contact-by-contact wrap split (2026-12-18; ``--scenario ssp-ssc
+--resolution 5x9`` and ``9x17``): humerus alone teres major 0.94 / 1.00, latissimus 0.99 / 0.99, deltoid
+anterior 0.59 / 0.74; all: EM 3.3 mm/s at both meshes.
+
+``--contributions`` at 0.2 s with ``--follow`` (9 x 17), along each epicondyle's miss, EM / EL mm/s per unit
+activation: ssp-ssc infraspinatus -447 / +308, sternal pectoralis major +343 / -263, deltoid middle
+-132 / +186 (the humeral muscles left mostly turn the humerus about its axis); ssp subscapularis +855 / -122.
 
 On the real flexion trial (2026-12-18, 9 x 17, ``--scenario intact --motion
 ../shared/reference/seth2019/motion/FLX01.trc --follow``), miss of the target velocity, best a (a = 0):
@@ -89,6 +100,31 @@ def best_hold(prediction, names: tuple[str, ...], follow: bool = False):
     return a, (A @ a - b).reshape(-1, 3), (-b).reshape(-1, 3)
 
 
+def contributions(prediction, names: tuple[str, ...], follow: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """What a unit activation of each muscle does to each landmark in one step, along the landmark's miss.
+
+    Args:
+        prediction: the controller's :class:`OneStepPrediction`.
+        names: landmark names.
+        follow: the miss of the tracked velocity (else of rest).
+
+    Returns:
+        (c (S, len(names)) m/s: d_n · J_n P[:, s], with d_n the unit direction of landmark n's wanted velocity
+        change with all activations zero (rest or its target, minus J_n v0); miss (len(names),) m/s: the length
+        of that change). A landmark already where it is wanted has d_n = 0.
+    """
+    c = np.zeros((prediction.P.shape[1], len(names)))
+    miss = np.zeros(len(names))
+    for k, n in enumerate(names):
+        J = prediction.landmark_jacobians[n]
+        wanted = prediction.landmark_velocity_targets[n] if follow else np.zeros(3)
+        d = wanted - J @ prediction.v0
+        miss[k] = np.linalg.norm(d)
+        if miss[k] > 0:
+            c[:, k] = (d / miss[k]) @ (J @ prediction.P)
+    return c, miss
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="ssp-ssc", help="a study scenario name")
@@ -98,6 +134,8 @@ def main(argv=None) -> int:
                                                       "--motion`; interior marker gaps interpolated)")
     parser.add_argument("--follow", action="store_true",
                         help="ask for the landmark velocities the controller tracks, not for rest")
+    parser.add_argument("--contributions", action="store_true",
+                        help="also print each muscle's one-step effect per unit activation on each landmark")
     args = parser.parse_args(argv)
     scenario = Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution))
     if args.motion:
@@ -133,6 +171,13 @@ def main(argv=None) -> int:
             k = joint.velocity_start()
             rows.append(f"{joint.name()} {np.round(residual[k:k + joint.num_velocities()], 4).tolist()}")
     print("  hold every generalized velocity, residual (rad/s): " + "; ".join(rows))
+    if args.contributions:
+        names = GROUPS["all"]
+        c, miss = contributions(prediction, names, follow=args.follow)
+        print("  per unit activation, one step, along each landmark's miss at a = 0 (mm/s):")
+        print(f"  {'miss at a = 0':28s} " + " ".join(f"{n:>3} {m * 1e3:5.1f}" for n, m in zip(names, miss)))
+        for s, row in sorted(zip(segments, c), key=lambda sr: -np.abs(sr[1]).max()):
+            print(f"  {s:28s} " + " ".join(f"{v * 1e3:9.1f}" for v in row))
     return 0
 
 
