@@ -65,6 +65,17 @@ def _scenario_settings(args: argparse.Namespace) -> dict:
     for key in ("peak_flexion_deg", "raise_duration", "hold_before"):
         if getattr(args, key, None) is not None:
             settings[key] = getattr(args, key)
+    if getattr(args, "muscles", None):
+        from .muscle_data import MuscleDataError, muscle_names
+        from .scenario import ScenarioError
+
+        if not Path(args.muscles).is_file():
+            raise ScenarioError(f"--muscles: no file {args.muscles}")
+        try:
+            muscle_names(args.muscles)  # the whole file checked before any scenario runs
+        except MuscleDataError as err:
+            raise ScenarioError(f"--muscles: {err}") from None
+        settings["muscles"] = Path(args.muscles)
     return settings
 
 
@@ -158,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="duration of the synthetic raise (s, default 2.5)")
         p.add_argument("--hold-before", dest="hold_before", type=float, default=None,
                        help="time at rest before the raise (s, default 0.2)")
+        p.add_argument("--muscles", default=None,
+                       help="muscle data file in place of sdf/muscles.toml (same format; e.g. a sensitivity study)")
 
     st = sub.add_parser("study", help="run the study's scenarios and write tables, figures and the report")
     st.add_argument("--out", required=True, help="output folder")

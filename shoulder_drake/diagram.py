@@ -149,12 +149,14 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         # The coupling constraints must exist before the plant is finalized, and how many a bone needs
         # depends on the meshes: mesh on a first, bare model (same bodies and indices, 0.07 s to build).
         bare = build_model(DiagramBuilder(), scenario, time_step=scenario.time_step)
-        muscles = assemble_muscles(bare, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles)
+        muscles = assemble_muscles(bare, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles,
+                                   muscles_path=scenario.muscles)
         slots = coupling_slot_counts(muscles, bare.plant)
     model = build_model(builder, scenario, time_step=scenario.time_step, mesh_dir=scenario.mesh_dir,
                         coupling_slots=slots)
     if not scenario.implicit_coupling:
-        muscles = assemble_muscles(model, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles)
+        muscles = assemble_muscles(model, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles,
+                                   muscles_path=scenario.muscles)
     motion = motion if motion is not None else prepare_motion(model, scenario)
     membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0])
     coupling = (MembraneCoupling(model.plant, model.coupling_slots, model.bodies["thorax"])

@@ -64,7 +64,7 @@ class Scenario:
 
     Attributes:
         name: scenario name (a study name, or any for custom scenarios).
-        torn_muscles: muscles removed entirely (muscle names of ``sdf/muscles.toml``).
+        torn_muscles: muscles removed entirely (muscle names of the muscle data file).
         reverse: reverse shoulder arthroplasty.
         implant: the implant's offsets (None: the study's, Boileau et al. 2005).
         motion: None for the built-in synthetic flexion, or a motion-capture ``.trc`` file.
@@ -82,6 +82,9 @@ class Scenario:
         implicit_coupling: the bones feel the membranes' stiffness within their step
             (:mod:`shoulder_drake.membrane_coupling`); False leaves the membrane forces explicit over the
             plant's step, which is unstable for meshes refined along the fibres (for comparison only).
+        muscles: a muscle data file (the format of ``sdf/muscles.toml``: segments, lines, fibre
+            parameters, wrap surfaces) in place of the built-in one, e.g. for a sensitivity study or
+            subject-specific data; None for ``sdf/muscles.toml``.
     """
 
     name: str = "intact"
@@ -100,6 +103,7 @@ class Scenario:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     mesh_dir: Path | None = None
     implicit_coupling: bool = True
+    muscles: Path | None = None
 
     def __post_init__(self) -> None:
         if not _NAME.fullmatch(self.name):
@@ -150,13 +154,15 @@ def study_scenarios(**settings) -> list[Scenario]:
 _TOP_FIELDS = {
     "name", "torn", "reverse", "cor_offset_G_m", "humerus_offset_G_m", "motion", "motion_gaps", "peak_flexion_deg",
     "raise_duration_s", "hold_before_s", "hold_after_s", "resolution", "time_step_s", "log_period_s",
-    "controller", "mesh_dir", "implicit_coupling",
+    "controller", "mesh_dir", "implicit_coupling", "muscles",
 }
 _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerSettings)}
 _CONTROLLER_DEFAULTS = dataclasses.asdict(ControllerSettings())
 
 
-def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles: tuple[str, ...]) -> Scenario:
+def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scenario:
+    from .muscle_data import MuscleDataError, muscle_names
+
     unknown = set(table) - _TOP_FIELDS
     if unknown:
         raise ScenarioError(f"{where}: unknown field(s) {', '.join(sorted(unknown))} "
@@ -165,6 +171,18 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
         raise ScenarioError(f"{where}: field 'name' (a non-empty string) is required")
     name = table["name"]
     where = f"{where} '{name}'"
+    muscles_file = None
+    if "muscles" in table:
+        if not isinstance(table["muscles"], str):
+            raise ScenarioError(f"{where}: field 'muscles' must be a muscle data file path, got {table['muscles']!r}")
+        muscles_file = Path(table["muscles"])
+        muscles_file = muscles_file if muscles_file.is_absolute() else base / muscles_file
+        if not muscles_file.is_file():
+            raise ScenarioError(f"{where}: field 'muscles': no file {muscles_file}")
+    try:
+        muscles = muscle_names(muscles_file)  # also checks the whole file: its errors name the file and field
+    except MuscleDataError as err:
+        raise ScenarioError(f"{where}: field 'muscles': {err}") from None
     if "torn" in table:
         torn = table["torn"]
         if not isinstance(torn, list) or not all(isinstance(m, str) for m in torn):
@@ -249,8 +267,8 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path, muscles:
         raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, got {coupling!r}")
     try:
         return Scenario(name=name, torn_muscles=tuple(torn), reverse=reverse, implant=implant, motion=motion,
-                        motion_gaps=gaps, resolution=resolution, controller=controller, mesh_dir=mesh_dir, implicit_coupling=coupling,
-                        **numbers)
+                        motion_gaps=gaps, resolution=resolution, controller=controller, mesh_dir=mesh_dir,
+                        implicit_coupling=coupling, muscles=muscles_file, **numbers)
     except ScenarioError as err:
         raise ScenarioError(f"{where}: {str(err).removeprefix(f'scenario {name!r}: ')}") from None
 
@@ -292,12 +310,10 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
         reverse = true
         cor_offset_G_m = [-0.015, -0.004, 0.0]
         motion = "FLX01.trc"         # relative to this file
+        muscles = "my_muscles.toml"  # optional: muscle data in place of sdf/muscles.toml (same format)
     """
     path = Path(path)
     data = read_toml(path, ScenarioError, "scenario file")
-    from .muscle_data import muscle_names
-
-    muscles = tuple(muscle_names())
     unknown = set(data) - {"defaults", "scenario"}
     if unknown:
         raise ScenarioError(f"{path}: unknown top-level table(s) {', '.join(sorted(unknown))} "
@@ -311,7 +327,7 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
         merged = {**defaults, **table}
         if "controller" in defaults or "controller" in table:
             merged["controller"] = {**defaults.get("controller", {}), **table.get("controller", {})}
-        scenarios.append(_scenario_from_table(merged, f"{path}: scenario[{k}]", path.parent, muscles))
+        scenarios.append(_scenario_from_table(merged, f"{path}: scenario[{k}]", path.parent))
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise ScenarioError(f"{path}: duplicate scenario names in {names}")

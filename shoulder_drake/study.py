@@ -269,6 +269,7 @@ def _settings(s: Scenario) -> dict:
     d = dataclasses.asdict(s)
     d["motion"] = str(s.motion) if s.motion else "synthetic anterior flexion"
     d["mesh_dir"] = str(s.mesh_dir) if s.mesh_dir else None
+    d["muscles"] = str(s.muscles) if s.muscles else "sdf/muscles.toml (built in)"
     return d
 
 

@@ -273,6 +273,8 @@ def test_custom_scenarios_get_their_load_figures(tmp_path):
     ('[scenario.controller]\nactivation_weight = "big"', "'controller.activation_weight' must be a number"),
     ("[scenario.controller]\nstability_constraint = 1", "'controller.stability_constraint' must be true or false"),
     ("peak_flexion_deg = 190", "scenario\\[0\\] 'x': field 'peak_flexion_deg' must be in"),
+    ("muscles = 1", "'muscles' must be a muscle data file path"),
+    ('muscles = "no-such.toml"', "'muscles': no file"),
 ])
 def test_bad_scenario_fields_are_named(tmp_path, body, message):
     f = tmp_path / "bad.toml"
@@ -286,3 +288,58 @@ def test_bad_scenario_fields_are_named(tmp_path, body, message):
 def test_a_scenario_name_must_be_a_folder_name(name):
     with pytest.raises(ScenarioError, match="name"):
         Scenario(name=name)
+
+
+def _muscle_file_with(tmp_path, old: str, new: str, name: str = "muscles.toml") -> Path:
+    """A copy of the built-in muscle data with one text replaced (it must be there)."""
+    from shoulder_drake.muscle_data import DEFAULT_FILE
+    from shoulder_drake.paths import data_file
+
+    text = data_file(DEFAULT_FILE).read_text()
+    assert old in text
+    path = tmp_path / name
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_a_scenario_takes_its_muscle_data_from_its_file(tmp_path):
+    # muscles = "...": relative to the scenario file; the membranes are built from it (here the first
+    # deltoid segment's lambda_ofl 1.05 -> 1.3, a sensitivity study's kind of change); torn muscles are
+    # checked against it; a malformed file is named with its field.
+    custom = _muscle_file_with(tmp_path, "lambda_ofl = 1.05", "lambda_ofl = 1.3")
+    f = tmp_path / "s.toml"
+    f.write_text('[[scenario]]\nname = "custom"\nresolution = "test"\nmuscles = "muscles.toml"\n'
+                 '[[scenario]]\nname = "built-in"\nresolution = "test"\n')
+    custom_scenario, built_in = load_scenarios(f)
+    assert custom_scenario.muscles == custom and built_in.muscles is None
+    from pydrake.systems.framework import DiagramBuilder
+
+    from shoulder_drake.model import build_model
+    from shoulder_drake.muscle_assembly import assemble_muscles
+
+    model = build_model(DiagramBuilder(), custom_scenario)
+    lofl = {}
+    for sc in (custom_scenario, built_in):
+        el = assemble_muscles(model, resolution=sc.mesh_resolution, muscles_path=sc.muscles).membranes.elements
+        lofl[sc.name] = np.broadcast_to(el.blemker.lambda_ofl, (el.n_elements,))[el.segment == 0]
+    np.testing.assert_allclose(lofl["custom"], 1.3)
+    np.testing.assert_allclose(lofl["built-in"], 1.05)
+    # the diagram of a scenario uses its file
+    from shoulder_drake.diagram import build_scenario_diagram
+
+    sd = build_scenario_diagram(custom_scenario.replace(peak_flexion_deg=20.0, raise_duration=0.1, hold_before=0.0))
+    el = sd.muscles.membranes.elements
+    np.testing.assert_allclose(np.broadcast_to(el.blemker.lambda_ofl, (el.n_elements,))[el.segment == 0], 1.3)
+    # torn muscles must be in that file
+    _muscle_file_with(tmp_path, 'muscle = "teres_minor"', 'muscle = "teres_minimus"', "renamed.toml")
+    f.write_text('[[scenario]]\nname = "x"\nmuscles = "renamed.toml"\ntorn = ["teres_minor"]\n')
+    with pytest.raises(ScenarioError, match="'torn': unknown muscle.*teres_minor.*teres_minimus"):
+        load_scenarios(f)
+    # a malformed file: the scenario, then the file and its field
+    _muscle_file_with(tmp_path, "lambda_ofl = 1.05", 'lambda_ofl = "long"', "broken.toml")
+    f.write_text('[[scenario]]\nname = "x"\nmuscles = "broken.toml"\n')
+    with pytest.raises(ScenarioError, match=r"'x': field 'muscles': .*broken.toml.*lambda_ofl") as err:
+        load_scenarios(f)
+    assert str(err.value).startswith(f"{f}: scenario[0] 'x'")
+    proc = cli("run", "intact", "--out", str(tmp_path / "o"), "--muscles", str(tmp_path / "broken.toml"))
+    assert proc.returncode == 2 and "--muscles" in proc.stderr and "lambda_ofl" in proc.stderr
