@@ -171,14 +171,7 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
         raise ScenarioError(f"{where}: field 'name' (a non-empty string) is required")
     name = table["name"]
     where = f"{where} '{name}'"
-    muscles_file = None
-    if "muscles" in table:
-        if not isinstance(table["muscles"], str):
-            raise ScenarioError(f"{where}: field 'muscles' must be a muscle data file path, got {table['muscles']!r}")
-        muscles_file = Path(table["muscles"])
-        muscles_file = muscles_file if muscles_file.is_absolute() else base / muscles_file
-        if not muscles_file.is_file():
-            raise ScenarioError(f"{where}: field 'muscles': no file {muscles_file}")
+    muscles_file = _path_field(table, "muscles", where, base, "a muscle data file path")
     try:
         muscles = muscle_names(muscles_file)  # also checks the whole file: its errors name the file and field
     except MuscleDataError as err:
@@ -212,14 +205,7 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
                                 ) from None
         if len(implant.cor_offset_G) != 3 or len(implant.humerus_offset_G) != 3:
             raise ScenarioError(f"{where}: fields 'cor_offset_G_m', 'humerus_offset_G_m' must have 3 numbers")
-    motion = None
-    if "motion" in table:
-        if not isinstance(table["motion"], str):
-            raise ScenarioError(f"{where}: field 'motion' must be a .trc file path, got {table['motion']!r}")
-        motion = Path(table["motion"])
-        motion = motion if motion.is_absolute() else (base / motion)
-        if not motion.is_file():
-            raise ScenarioError(f"{where}: field 'motion': no file {motion}")
+    motion = _path_field(table, "motion", where, base, "a .trc file path")
     gaps = table.get("motion_gaps", "raise")
     if not isinstance(gaps, str):
         raise ScenarioError(f"{where}: field 'motion_gaps' must be a string, got {gaps!r}")
@@ -254,14 +240,7 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise ScenarioError(f"{where}: field '{key}' must be a number, got {value!r}")
             numbers[attr] = float(value)
-    mesh_dir = None
-    if "mesh_dir" in table:
-        if not isinstance(table["mesh_dir"], str):
-            raise ScenarioError(f"{where}: field 'mesh_dir' must be a folder path, got {table['mesh_dir']!r}")
-        mesh_dir = Path(table["mesh_dir"])
-        mesh_dir = mesh_dir if mesh_dir.is_absolute() else base / mesh_dir
-        if not mesh_dir.is_dir():
-            raise ScenarioError(f"{where}: field 'mesh_dir': no folder {mesh_dir}")
+    mesh_dir = _path_field(table, "mesh_dir", where, base, "a folder path", folder=True)
     coupling = table.get("implicit_coupling", True)
     if not isinstance(coupling, bool):
         raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, got {coupling!r}")
@@ -271,6 +250,21 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
                         implicit_coupling=coupling, muscles=muscles_file, **numbers)
     except ScenarioError as err:
         raise ScenarioError(f"{where}: {str(err).removeprefix(f'scenario {name!r}: ')}") from None
+
+
+def _path_field(table: dict[str, Any], key: str, where: str, base: Path, kind: str, folder: bool = False
+                ) -> Path | None:
+    """The existing file (or ``folder``) a scenario field names, relative to ``base`` (the scenario file's
+    folder), or None without the field; ``kind`` says what the field must be, for the error."""
+    if key not in table:
+        return None
+    if not isinstance(table[key], str):
+        raise ScenarioError(f"{where}: field '{key}' must be {kind}, got {table[key]!r}")
+    path = Path(table[key])
+    path = path if path.is_absolute() else base / path
+    if not (path.is_dir() if folder else path.is_file()):
+        raise ScenarioError(f"{where}: field '{key}': no {'folder' if folder else 'file'} {path}")
+    return path
 
 
 def _is_number(value) -> bool:

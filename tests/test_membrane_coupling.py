@@ -171,16 +171,17 @@ def test_line_force_acts_on_the_velocity_change_only():
 # ------------------------------------------------------------------------------------------- Drake
 
 
-def _one_body_plant(force_W: np.ndarray, p_BoBq_B: np.ndarray):
-    """A free 0.4 kg body (inertia of a 5 cm sphere), a world-welded anchor, one coupling slot, and a
-    constant force at Bq."""
+def _one_body_plant(force_W: np.ndarray, p_BoBq_B: np.ndarray, n_slots: int = 1):
+    """A free 0.4 kg body (inertia of a 5 cm sphere), a world-welded anchor, ``n_slots`` coupling slots (the
+    coupling's ``slots`` attribute holds their ids), and a constant force at Bq."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, H)
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
     body = plant.AddRigidBody("bone", SpatialInertia.SolidSphereWithMass(0.4, 0.05))
     anchor = plant.AddRigidBody("anchor", SpatialInertia.SolidSphereWithMass(1.0, 0.05))
     plant.WeldFrames(plant.world_frame(), anchor.body_frame())
-    slot = plant.AddDistanceConstraint(body, np.zeros(3), anchor, np.array([1.0, 0, 0]), 1.0, 1e-12, 0.0)
+    slots = tuple(plant.AddDistanceConstraint(body, np.zeros(3), anchor, np.array([1.0, 0, 0]), 1.0, 1e-12, 0.0)
+                  for _ in range(n_slots))
     plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
     plant.Finalize()
     applied = ExternallyAppliedSpatialForce()
@@ -190,7 +191,8 @@ def _one_body_plant(force_W: np.ndarray, p_BoBq_B: np.ndarray):
     source = builder.AddSystem(ConstantValueSource(AbstractValue.Make([applied])))
     builder.Connect(source.get_output_port(), plant.get_applied_spatial_force_input_port())
     diagram = builder.Build()
-    coupling = MembraneCoupling(plant, {int(body.index()): (slot,)}, anchor)
+    coupling = MembraneCoupling(plant, {int(body.index()): slots}, anchor)
+    coupling.slots = slots
     return diagram, plant, body, coupling
 
 
@@ -268,17 +270,8 @@ def test_the_active_slots_are_the_lines_count_in_every_context_written():
     # Four slots on one bone; contexts written in turn with 3, 1, 4, 0 and 2 lines, a fresh context (all
     # slots active by default) and one switched off by deactivate_all in between: after each apply exactly
     # the first n slots of that context are active, whatever the other contexts were last given.
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, H)
-    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
-    body = plant.AddRigidBody("bone", SpatialInertia.SolidSphereWithMass(0.4, 0.05))
-    anchor = plant.AddRigidBody("anchor", SpatialInertia.SolidSphereWithMass(1.0, 0.05))
-    plant.WeldFrames(plant.world_frame(), anchor.body_frame())
-    slots = tuple(plant.AddDistanceConstraint(body, np.zeros(3), anchor, np.array([1.0, 0, 0]), 1.0, 1e-12, 0.0)
-                  for _ in range(4))
-    plant.Finalize()
-    diagram = builder.Build()
-    coupling = MembraneCoupling(plant, {int(body.index()): slots}, anchor)
+    diagram, plant, body, coupling = _one_body_plant(np.zeros(3), np.zeros(3), n_slots=4)
+    slots = coupling.slots
 
     def lines(n):
         return CouplingLines(np.full(n, int(body.index())), np.zeros((n, 3)), np.tile([1.0, 0, 0], (n, 1)),
