@@ -116,6 +116,11 @@ def test_seth_lines_at_rest_and_their_fibre_over_optimal(tool, reference, coarse
         optimal, slack = fibre[name]
         # Seth's fibres are well under their optimal length at rest (research note: 0.69 / 0.82 wrapped)
         assert 0.6 < (length - slack) / optimal < 0.9
+        # so the whole line must stretch beyond its rest length for them to reach it: the same statement
+        stretch = tool.seth_optimal_stretch(length, optimal, slack)
+        assert stretch == pytest.approx(1.0 + optimal * (1.0 - (length - slack) / optimal) / length, rel=1e-12)
+        assert stretch == pytest.approx({"PectoralisMajorThorax_I": 1.357, "PectoralisMajorThorax_M": 1.205}[name],
+                                        abs=5e-4)
 
 
 def test_missing_reference_exits_2_naming_the_path(tool, monkeypatch, capsys):

@@ -36,6 +36,12 @@ and its passive fibre force starts at optimal length.
 The Seth lines need the reference data (``../shared/reference`` or ``$SHOULDER_DRAKE_REFERENCE``): where it is
 absent the tool prints an error naming the path it looked for and exits with status 2 before any settling.
 
+Before the postures it prints, per Seth line, the stretch of the whole line from its rest length at which
+Seth's fibres reach their optimal length, (tendon slack + optimal fibre length) / L_rest, and its
+Fmax-weighted mean: the λ_ofl that would match Seth's line, against DESIGN §2's 1.05. For the sternal
+pectoralis major: PectoralisMajorThorax_I 1.357, _M 1.205, Fmax-weighted 1.275 (the value of the README's
+sensitivity run, which is not the study's).
+
 Usage (from the project root)::
 
     python tools/fibre_line_stretch.py [--segment pectoralis_major_sternal] [--elevations 17.5 100 125 145]
@@ -264,6 +270,15 @@ def seth_length_to_humerus(points, X_WB_of) -> float | None:
     return float(np.linalg.norm(np.diff(p_WP, axis=0), axis=1).sum())
 
 
+def seth_optimal_stretch(rest_length: float, optimal: float, slack: float) -> float:
+    """The stretch of a whole muscle-tendon line, from its rest length, at which a Seth 2019 line's fibres
+    reach their optimal length: (tendon_slack + optimal_fiber) / L_rest [-]. It is the membrane's λ_ofl
+    that would match Seth's line (the membrane has no free tendon); DESIGN §2 uses 1.05 (2.0 for the
+    latissimus dorsi and the teres major) instead. Straight spans (``seth_length_to_humerus``) make it
+    meaningless for lines that wrap (the deltoid over the humeral head)."""
+    return (slack + optimal) / rest_length
+
+
 def missing_reference_message() -> str:
     """What the tool says where the reference data is absent: the folders it looked for
     (:func:`shoulder_drake.paths.reference_dir`)."""
@@ -311,10 +326,18 @@ def main(argv=None) -> int:
 
     seth_rest_length = {n: seth_length_to_humerus(seth[n][1], X_WB_rest) for n in seth_names}
     seth_rest_mean = seth_length(seth, seth_names, X_WB_rest) if seth_names else None
+    optimal_stretch = {n: seth_optimal_stretch(seth_rest_length[n], *seth_fibre[n])
+                       for n in seth_names if seth_rest_length[n] is not None}
     force_kind = "passive" if args.activation == 0 else f"total at activation {args.activation:g}"
     print(f"{args.segment}: {lines.n_lines} fibre lines (0 = first grid column), mesh {sd.muscles.resolution[0]} x "
           f"{sd.muscles.resolution[1]}; every membrane settled at activation {args.activation:g}; Seth lines "
           f"{', '.join(seth_names) or '(none)'}")
+    if optimal_stretch:
+        weights = np.array([seth[n][0] for n in optimal_stretch])
+        print("  Seth lines' optimal fibre length as a stretch of the rest length, (slack + optimal) / L_rest: "
+              + ", ".join(f"{n} {v:.3f}" for n, v in optimal_stretch.items())
+              + f"; Fmax-weighted {np.average(list(optimal_stretch.values()), weights=weights):.3f} "
+              "(the membrane's lambda_ofl is DESIGN's, not this)")
     for target in args.elevations:
         k = int(np.argmin(np.abs(elevation_deg - target)))
         settled = settle_membranes(sd, sd.motion.paths.q[k], args.activation)
