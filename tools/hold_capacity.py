@@ -26,6 +26,7 @@ Usage::
 
     python tools/hold_capacity.py [--scenario ssp-ssc] [--time 0.0] [--resolution default]
                                   [--motion FILE.trc] [--follow] [--contributions]
+                                  [--muscles FILE]
 
 Measured (2026-12-12, default model, 6 x 6 mesh (the default then), initial state):
 
@@ -134,6 +135,8 @@ def main(argv=None) -> int:
                                                       "--motion`; interior marker gaps interpolated)")
     parser.add_argument("--follow", action="store_true",
                         help="ask for the landmark velocities the controller tracks, not for rest")
+    parser.add_argument("--muscles", default=None, help="muscle data file in place of sdf/muscles.toml (as "
+                                                       "`shoulder-drake run --muscles`)")
     parser.add_argument("--contributions", action="store_true",
                         help="also print each muscle's one-step effect per unit activation on each landmark")
     args = parser.parse_args(argv)
@@ -142,6 +145,10 @@ def main(argv=None) -> int:
         if not Path(args.motion).is_file():
             parser.error(f"--motion: no file {args.motion}")
         scenario = scenario.replace(motion=Path(args.motion), motion_gaps="interpolate")
+    if args.muscles:
+        if not Path(args.muscles).is_file():
+            parser.error(f"--muscles: no file {args.muscles}")
+        scenario = scenario.replace(muscles=Path(args.muscles))
     sd = build_scenario_diagram(scenario)
     context = sd.create_initial_context()
     if args.time > 0:
