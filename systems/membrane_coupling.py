@@ -71,7 +71,7 @@ class MembraneCoupling:
         self._h = plant.time_step()
         # how many slots of each body were active after the last write. Every write here leaves each body's
         # active slots a prefix of its pool (a fresh context has all of them active), so two status checks
-        # per body at the prefix's end tell whether a context is in that state (no check of every slot, ~1600
+        # per body at the prefix's end tell whether a context is in that state (no check of every slot, ~2500
         # per step); a context in another state is checked slot by slot. (Not the context's id(): pydrake
         # hands out a new Python wrapper of the same context at each call, measured.)
         self._active: dict[int, int] | None = None
