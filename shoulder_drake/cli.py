@@ -66,15 +66,9 @@ def _scenario_settings(args: argparse.Namespace) -> dict:
         if getattr(args, key, None) is not None:
             settings[key] = getattr(args, key)
     if getattr(args, "muscles", None):
-        from .muscle_data import MuscleDataError, muscle_names
-        from .scenario import ScenarioError
+        from .scenario import muscle_file_names
 
-        if not Path(args.muscles).is_file():
-            raise ScenarioError(f"--muscles: no file {args.muscles}")
-        try:
-            muscle_names(args.muscles)  # the whole file checked before any scenario runs
-        except MuscleDataError as err:
-            raise ScenarioError(f"--muscles: {err}") from None
+        muscle_file_names(args.muscles, "--muscles")  # the whole file checked before any scenario runs
         settings["muscles"] = Path(args.muscles)
     return settings
 

@@ -160,9 +160,21 @@ _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerSettings)}
 _CONTROLLER_DEFAULTS = dataclasses.asdict(ControllerSettings())
 
 
-def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scenario:
+def muscle_file_names(path: Path | str | None, where: str) -> tuple[str, ...]:
+    """The muscle names of a muscle data file (None: the built-in ``sdf/muscles.toml``), the whole file
+    checked: a missing or malformed file is a :class:`ScenarioError` starting with ``where`` (then the file
+    and its field)."""
     from .muscle_data import MuscleDataError, muscle_names
 
+    if path is not None and not Path(path).is_file():
+        raise ScenarioError(f"{where}: no file {path}")
+    try:
+        return muscle_names(path)
+    except MuscleDataError as err:
+        raise ScenarioError(f"{where}: {err}") from None
+
+
+def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scenario:
     unknown = set(table) - _TOP_FIELDS
     if unknown:
         raise ScenarioError(f"{where}: unknown field(s) {', '.join(sorted(unknown))} "
@@ -172,10 +184,7 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
     name = table["name"]
     where = f"{where} '{name}'"
     muscles_file = _path_field(table, "muscles", where, base, "a muscle data file path")
-    try:
-        muscles = muscle_names(muscles_file)  # also checks the whole file: its errors name the file and field
-    except MuscleDataError as err:
-        raise ScenarioError(f"{where}: field 'muscles': {err}") from None
+    muscles = muscle_file_names(muscles_file, f"{where}: field 'muscles'")
     if "torn" in table:
         torn = table["torn"]
         if not isinstance(torn, list) or not all(isinstance(m, str) for m in torn):

@@ -76,7 +76,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
-from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
+from shoulder_drake.scenario import Scenario, ScenarioError, muscle_file_names, parse_resolution  # noqa: E402
 
 GROUPS = {
     "humerus": ("GH", "EM", "EL"),
@@ -146,8 +146,10 @@ def main(argv=None) -> int:
             parser.error(f"--motion: no file {args.motion}")
         scenario = scenario.replace(motion=Path(args.motion), motion_gaps="interpolate")
     if args.muscles:
-        if not Path(args.muscles).is_file():
-            parser.error(f"--muscles: no file {args.muscles}")
+        try:
+            muscle_file_names(args.muscles, "--muscles")
+        except ScenarioError as err:
+            parser.error(str(err))
         scenario = scenario.replace(muscles=Path(args.muscles))
     sd = build_scenario_diagram(scenario)
     context = sd.create_initial_context()
