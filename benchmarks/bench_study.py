@@ -8,7 +8,9 @@ peak memory per worker.
 The numbers come from the study's own records: ``summary.json`` (wall time per scenario and in all,
 simulated time, peak RSS of the worker) and each ``timeseries.csv`` (the QP solve time of every logged
 sample, column ``qp_solve_time_ms``). Time per step = scenario wall time / (simulated time / plant step);
-it includes building the diagram and settling the membranes (a few seconds per scenario).
+it includes building the scenario's diagram and settling its membranes under the controller's activations,
+not the set-up its scenario group shares (meshing, the motion's IK, the passive membranes at the first
+posture: :mod:`shoulder_drake.preparation`), which is listed apart (``setup_s``, once per group).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ def report(study: Path) -> str:
             "status": s["status"],
             "simulated_s": s.get("simulated_s", float("nan")),
             "wall_s": s["wall_time_s"],
+            "setup_s": s.get("preparation_wall_time_s", float("nan")),
             "real_time_factor": s.get("real_time_factor", float("nan")),
             "ms_per_step": 1e3 * s["wall_time_s"] / steps if steps else float("nan"),
             "qp_median_ms": float(np.median(qp)) if len(qp) else float("nan"),
@@ -50,6 +53,9 @@ def report(study: Path) -> str:
              f"whole study {summary['wall_time_s']:.1f} s wall ({summary['wall_time_s'] / 60:.2f} min); "
              f"machine: {summary['versions'].get('platform')}, {summary['versions'].get('cpu_count')} CPUs",
              table.to_string(index=False, float_format=lambda x: f"{x:.3g}")]
+    for p in summary.get("preparations", []):
+        what = f"{p['wall_time_s']:.1f} s" if p.get("error") is None else f"FAILED: {p['error']}"
+        lines.append(f"shared set-up of {', '.join(p['scenarios'])}: {what}")
     return "\n".join(lines)
 
 

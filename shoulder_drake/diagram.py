@@ -8,9 +8,10 @@
         MembraneMuscles coupling lines -> the plant's coupling constraints (implicit membrane stiffness)
         -> the loggers' forced publish
 
-:func:`build_scenario_diagram` assembles it; :func:`prepare_motion` makes the
-feasible targets for the scenario's model (the synthetic flexion by default, or
-the scenario's motion-capture file).
+:func:`build_scenario_diagram` assembles it, from the scenario's tear-independent set-up
+(:mod:`shoulder_drake.preparation`: the segments' meshes, the feasible targets of
+:func:`~shoulder_drake.preparation.prepare_motion` and the settled passive membranes at their
+first posture), made for it or shared with other scenarios of the study.
 
 >>> from shoulder_drake.scenario import Scenario
 >>> sd = build_scenario_diagram(Scenario.from_name("ssp", resolution="test", raise_duration=0.4,
@@ -27,11 +28,12 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from .membrane_step import join_segment_states
 from .model import ShoulderModel, build_model
-from .motion import TargetMotion, marker_target_motion, synthetic_target_motion
+from .motion import TargetMotion
 from .muscle_assembly import MuscleAssembly, assemble_muscles
+from .preparation import Preparation, prepare, preparation_key
 from .scenario import Scenario
-from .synthetic_motion import FlexionSpec
 from .systems.inverse_dynamics_controller import AddInverseDynamicsController, GlenoidStability, InverseDynamicsController
 from .systems.joint_load_monitor import AddJointLoadMonitor, JointLoadMonitor
 from .systems.marker_trajectory_source import MarkerTrajectorySource
@@ -128,37 +130,46 @@ class ScenarioDiagram:
         return simulator
 
 
-def prepare_motion(model: ShoulderModel, scenario: Scenario) -> TargetMotion:
-    """The scenario's feasible targets for ``model``."""
-    if scenario.motion is not None:
-        return marker_target_motion(model, scenario.motion, gaps=scenario.motion_gaps)
-    spec = FlexionSpec(peak_elevation=np.radians(scenario.peak_flexion_deg), duration=scenario.raise_duration)
-    return synthetic_target_motion(model, spec, hold_before=scenario.hold_before, hold_after=scenario.hold_after)
-
-
-def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = None) -> ScenarioDiagram:
+def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = None,
+                           preparation: Preparation | None = None) -> ScenarioDiagram:
     """Assemble the diagram of ``scenario``.
 
     Args:
         scenario: the scenario.
-        motion: precomputed targets for this scenario's model (default: :func:`prepare_motion`).
+        motion: precomputed targets for this scenario's model (default: :func:`prepare_motion`); only
+            without ``preparation``.
+        preparation: the scenario's tear-independent set-up (:func:`~shoulder_drake.preparation.prepare`
+            of any scenario with the same :func:`~shoulder_drake.preparation.preparation_key`); made here
+            when None.
+
+    Raises:
+        ValueError: if ``preparation`` is for another key, or is given with ``motion``.
     """
+    if preparation is None:
+        preparation = prepare(scenario, motion=motion)
+    elif motion is not None:
+        raise ValueError("give the motion to prepare(), not with a preparation")
+    elif preparation.key != preparation_key(scenario):
+        raise ValueError(f"scenario '{scenario.name}': the preparation is for another scenario setup "
+                         f"({preparation.key} against {preparation_key(scenario)})")
+    motion = preparation.motion
     builder = DiagramBuilder()
     slots = {}
+    assembly = dict(resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles,
+                    muscles_path=scenario.muscles, specs=preparation.specs)
     if scenario.implicit_coupling:
         # The coupling constraints must exist before the plant is finalized, and how many a bone needs
-        # depends on the meshes: mesh on a first, bare model (same bodies and indices, 0.07 s to build).
+        # depends on the meshes: assemble on a first, bare model (same bodies and indices, 0.07 s to build).
         bare = build_model(DiagramBuilder(), scenario, time_step=scenario.time_step)
-        muscles = assemble_muscles(bare, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles,
-                                   muscles_path=scenario.muscles)
+        muscles = assemble_muscles(bare, **assembly)
         slots = coupling_slot_counts(muscles, bare.plant)
     model = build_model(builder, scenario, time_step=scenario.time_step, mesh_dir=scenario.mesh_dir,
                         coupling_slots=slots)
     if not scenario.implicit_coupling:
-        muscles = assemble_muscles(model, resolution=scenario.mesh_resolution, exclude_muscles=scenario.torn_muscles,
-                                   muscles_path=scenario.muscles)
-    motion = motion if motion is not None else prepare_motion(model, scenario)
-    membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0])
+        muscles = assemble_muscles(model, **assembly)
+    membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0],
+                                   initial_state=join_segment_states(muscles.membranes,
+                                                                     preparation.initial_segments))
     coupling = (MembraneCoupling(model.plant, model.coupling_slots, model.bodies["thorax"])
                 if scenario.implicit_coupling else None)
     names = tuple(n for n, f in model.landmark_frames.items() if f.body().name() != "thorax")

@@ -144,6 +144,17 @@ class MuscleAssembly:
         return state
 
 
+def body_poses(plant, positions: np.ndarray | None = None) -> list[RigidTransform]:
+    """World poses of every body of ``plant`` (indexed by body index) at joint positions ``positions``
+    (default: the plant's default positions), as :meth:`MuscleAssembly.initial_state` takes them."""
+    from pydrake.multibody.tree import BodyIndex
+
+    context = plant.CreateDefaultContext()
+    if positions is not None:
+        plant.SetPositions(context, positions)
+    return [plant.EvalBodyPoseInWorld(context, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
+
+
 def _native_rest_poses(model) -> dict[str, RigidTransform]:
     """Rest poses of the bodies of the native (implant-free) model."""
     if model.reverse_implant is None:
@@ -164,38 +175,11 @@ def mean_fibre_length(mesh: SegmentMesh) -> float:
     return float(np.linalg.norm(np.diff(P, axis=0), axis=2).sum(axis=0).mean())
 
 
-def assemble_muscles(
-    model,
-    *,
-    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
-    exclude_muscles: tuple[str, ...] | list[str] = (),
-    muscles_path=None,
-    sigma_max: float = SIGMA_MAX,
-    thickness_rule: str = "reference_strength",
-    **membrane_options,
-) -> MuscleAssembly:
-    """Mesh and assemble the membrane muscles of ``model``.
-
-    Args:
-        model: the :class:`~shoulder_drake.model.ShoulderModel`.
-        resolution: (nodes across the width, nodes from origin to insertion) per segment.
-        exclude_muscles: torn muscles (muscle names): removed entirely.
-        muscles_path: the muscle data file (default ``sdf/muscles.toml``).
-        sigma_max: maximal isometric fibre stress (Pa), DESIGN §2.
-        thickness_rule: "design" (volume, else 1 cm: DESIGN §2) or "reference_strength" (see above).
-        membrane_options: passed to :func:`shoulder_drake.membrane_step.build_model` (damping, ...).
-
-    Returns:
-        :class:`MuscleAssembly`.
-    """
-    n_across, n_along = (int(n) for n in resolution)
-    all_segments = load_muscles(muscles_path)
-    present = load_muscles(muscles_path, exclude_muscles=tuple(exclude_muscles))
+def _wrap_geometry(model, muscles_path):
+    """The muscle data file's wrap surfaces: (their data by name, the numeric set, R_BS, p_BS, the native rest
+    poses of the bodies, and the surfaces' world poses there)."""
     wraps = load_wrap_surfaces(muscles_path)
-    plant = model.plant
     rest = _native_rest_poses(model)
-
-    names = list(wraps)
     numeric = []
     for w in wraps.values():
         if w.shape == "sphere":
@@ -206,18 +190,38 @@ def assemble_muscles(
             dims = tuple(float(r) for r in w.radii)
         numeric.append(NumericWrapSurface(w.shape, dims, w.name))
     surfaces = WrapSet.from_surfaces(numeric)
-    R_BS = np.array([wraps[n].R_BS for n in names])
-    p_BS = np.array([wraps[n].p_BS for n in names])
-    R_rest = np.array([rest[wraps[n].body].rotation().matrix() for n in names])
-    p_rest = np.array([rest[wraps[n].body].translation() for n in names])
+    R_BS = np.array([w.R_BS for w in wraps.values()])
+    p_BS = np.array([w.p_BS for w in wraps.values()])
+    R_rest = np.array([rest[w.body].rotation().matrix() for w in wraps.values()])
+    p_rest = np.array([rest[w.body].translation() for w in wraps.values()])
     R_WS, p_WS = R_rest @ R_BS, np.einsum("sij,sj->si", R_rest, p_BS) + p_rest
+    return wraps, surfaces, R_BS, p_BS, rest, R_WS, p_WS
+
+
+def mesh_segments(model, *, resolution: tuple[int, int] = DEFAULT_RESOLUTION, muscles_path=None,
+                  sigma_max: float = SIGMA_MAX, thickness_rule: str = "reference_strength") -> tuple[SegmentSpec, ...]:
+    """Mesh every segment of the muscle data file, torn or not, at the native rest pose.
+
+    This is the costly part of :func:`assemble_muscles` (draping over the wrap surfaces: ~7 s at 9 x 17),
+    and it is the same for every scenario of one muscle data file and resolution, with or without an
+    implant; :func:`assemble_muscles` takes its result (``specs``).
+
+    Args:
+        model, resolution, muscles_path, sigma_max, thickness_rule: as for :func:`assemble_muscles`.
+
+    Returns:
+        One :class:`~shoulder_drake.membrane_step.SegmentSpec` per segment, in the file's order.
+    """
+    n_across, n_along = (int(n) for n in resolution)
+    wraps, surfaces, _, _, rest, R_WS, p_WS = _wrap_geometry(model, muscles_path)
+    names = list(wraps)
 
     def to_world(body: str, points: np.ndarray) -> np.ndarray:
         X = rest[body]
         return np.asarray(points) @ X.rotation().matrix().T + X.translation()
 
-    specs, meshes, thickness = [], {}, {}
-    for seg in all_segments:
+    specs = []
+    for seg in load_muscles(muscles_path):
         mesh = loft_segment(
             to_world(seg.origin_body, seg.origin_line), to_world(seg.insertion_body, seg.insertion_line),
             n_across, n_along, via_lines=[to_world(v.body, v.points) for v in seg.via_lines],
@@ -230,11 +234,59 @@ def assemble_muscles(
             t = seg.thickness_for(mesh.reference_area(), mean_fibre_length(mesh), sigma_max)
         else:
             raise ValueError(f"thickness_rule must be 'design' or 'reference_strength', got {thickness_rule!r}")
-        meshes[seg.name], thickness[seg.name] = mesh, t
         specs.append(SegmentSpec(seg.name, mesh, thickness=t, lambda_ofl=seg.lambda_ofl,
                                  wrap_surfaces=tuple(names.index(n) for n in seg.wrap_surfaces),
                                  muscle=seg.muscle, sigma_max=sigma_max,
                                  element_thickness=fibre_constant_thickness(mesh, t)))
+    return tuple(specs)
+
+
+def assemble_muscles(
+    model,
+    *,
+    resolution: tuple[int, int] = DEFAULT_RESOLUTION,
+    exclude_muscles: tuple[str, ...] | list[str] = (),
+    muscles_path=None,
+    sigma_max: float = SIGMA_MAX,
+    thickness_rule: str = "reference_strength",
+    specs: tuple[SegmentSpec, ...] | None = None,
+    **membrane_options,
+) -> MuscleAssembly:
+    """Mesh and assemble the membrane muscles of ``model``.
+
+    Args:
+        model: the :class:`~shoulder_drake.model.ShoulderModel`.
+        resolution: (nodes across the width, nodes from origin to insertion) per segment.
+        exclude_muscles: torn muscles (muscle names): removed entirely.
+        muscles_path: the muscle data file (default ``sdf/muscles.toml``).
+        sigma_max: maximal isometric fibre stress (Pa), DESIGN §2.
+        thickness_rule: "design" (volume, else 1 cm: DESIGN §2) or "reference_strength" (see above).
+        specs: the segments already meshed for these arguments (:func:`mesh_segments`); meshed here when
+            None.
+        membrane_options: passed to :func:`shoulder_drake.membrane_step.build_model` (damping, ...).
+
+    Returns:
+        :class:`MuscleAssembly`.
+
+    Raises:
+        ValueError: if ``specs`` do not match the muscle data file's segments or ``resolution``.
+    """
+    n_across, n_along = (int(n) for n in resolution)
+    all_segments = load_muscles(muscles_path)
+    present = load_muscles(muscles_path, exclude_muscles=tuple(exclude_muscles))
+    plant = model.plant
+    wraps, surfaces, R_BS, p_BS, rest, _, _ = _wrap_geometry(model, muscles_path)
+    names = list(wraps)
+    if specs is None:
+        specs = mesh_segments(model, resolution=(n_across, n_along), muscles_path=muscles_path, sigma_max=sigma_max,
+                              thickness_rule=thickness_rule)
+    elif ([s.name for s in specs] != [seg.name for seg in all_segments]
+          or any(s.mesh.grid.shape != (n_along, n_across) for s in specs)):
+        raise ValueError(f"the meshed segments ({[s.name for s in specs]}, grids "
+                         f"{sorted({s.mesh.grid.shape for s in specs})}) are not those of the muscle data file "
+                         f"({[seg.name for seg in all_segments]}) at {n_across} x {n_along}")
+    meshes = {s.name: s.mesh for s in specs}
+    thickness = {s.name: s.thickness for s in specs}
     options = dict(MEMBRANE_OPTIONS)
     options.update(membrane_options)
     membranes = build_membranes(specs, surfaces, exclude=tuple(exclude_muscles), **options)

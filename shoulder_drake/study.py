@@ -8,6 +8,8 @@ a wrap surface, a Drake error) stops with a clear error, its log so far kept and
 flagged ``failed``. :func:`run_study` runs scenarios in worker processes, prints a
 progress line per scenario, writes ``summary.json`` and every table and figure
 (:mod:`shoulder_drake.analysis.report`); the other scenarios finish when one fails.
+Scenarios that differ only in their tears share one set-up (:mod:`shoulder_drake.preparation`),
+made once in its own worker before them; a failed set-up fails its scenarios only.
 Outputs are written atomically. Results do not depend on the number of workers.
 """
 
@@ -19,7 +21,7 @@ import platform
 import sys
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -30,6 +32,7 @@ import pandas as pd
 from .analysis.joint_load import joint_load_columns
 from .analysis.rom import MIN_TARGET_PEAK_DEG
 from .analysis.study_io import STATUS_FAILED, STATUS_OK, write_json_atomic, write_timeseries
+from .preparation import preparation_key
 from .scenario import Scenario
 
 #: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
@@ -193,9 +196,16 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
     return context, error, context.get_time(), stopped
 
 
-def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[[float], None] | None = None
-                 ) -> ScenarioResult:
+def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[[float], None] | None = None,
+                 preparation=None) -> ScenarioResult:
     """Build, simulate and log one scenario into ``out_dir/<scenario.name>/``.
+
+    Args:
+        scenario: the scenario.
+        out_dir: the study folder.
+        progress: called with the simulated time at every divergence check.
+        preparation: its tear-independent set-up (:func:`shoulder_drake.preparation.prepare`, shared
+            with other scenarios); made here when None (and then counted in the wall time).
 
     Never raises for a failed simulation: the result has ``status == "failed"`` and the error; the
     partial log is written (flagged in ``summary.json`` by :func:`run_study`).
@@ -207,7 +217,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "timeseries.csv").unlink(missing_ok=True)  # an earlier run's log must not pass for this one's
     try:
-        sd = build_scenario_diagram(scenario)
+        sd = build_scenario_diagram(scenario, preparation=preparation)
     except Exception as err:  # bad input: no log, a clear error
         return ScenarioResult(scenario.name, STATUS_FAILED, time.perf_counter() - start, 0.0,
                               f"{type(err).__name__}: {err}")
@@ -243,12 +253,28 @@ def _peak_rss_mib() -> float:
         return float("nan")
 
 
-def _worker(scenario: Scenario, out_dir: str) -> ScenarioResult:
+def _worker(scenario: Scenario, out_dir: str, preparation=None) -> ScenarioResult:
     try:
-        return run_scenario(scenario, out_dir)
+        return run_scenario(scenario, out_dir, preparation=preparation)
     except Exception as err:  # a bug, not a divergence: still isolated from the other scenarios
         return ScenarioResult(scenario.name, STATUS_FAILED, 0.0, 0.0,
                               f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
+
+
+def _prepare_worker(scenario: Scenario):
+    """(the :class:`~shoulder_drake.preparation.Preparation`, None) or (None, the error)."""
+    from .preparation import prepare
+
+    try:
+        return prepare(scenario), None
+    except Exception as err:  # bad input (a motion file, a muscle data file): its scenarios fail, not the study
+        return None, f"{type(err).__name__}: {err}"
+
+
+def _task_order(task, scenarios: list[Scenario]) -> int:
+    """A finished task's place in the study's scenario order (a preparation: its first scenario's)."""
+    first = task[0] if isinstance(task, list) else task
+    return next(k for k, s in enumerate(scenarios) if s.name == first.name)
 
 
 def _versions() -> dict:
@@ -297,6 +323,11 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         raise ValueError(f"duplicate scenario names: {names}")
     start = time.perf_counter()
     results: dict[str, ScenarioResult] = {}
+    # scenarios that differ only in their tears (and controller settings) share one set-up
+    groups: dict[str, list[Scenario]] = {}
+    for s in scenarios:
+        groups.setdefault(preparation_key(s), []).append(s)
+    preparations: list[dict] = []
 
     def line(r: ScenarioResult) -> None:
         tail = f"ok, {r.simulated_s:.2f} s simulated" if r.status == STATUS_OK else f"FAILED: {r.error.splitlines()[0]}"
@@ -307,6 +338,13 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
                      f"is bounded by the target)")
         stream.write(f"[{len(results)}/{len(scenarios)}] {r.name:18s} {r.wall_time_s:7.1f} s wall "
                      f"(elapsed {time.perf_counter() - start:6.1f} s)  {tail}\n")
+        stream.flush()
+
+    def prep_line(record: dict) -> None:
+        what = (f"{record['wall_time_s']:7.1f} s wall" if record["error"] is None
+                else f"FAILED: {record['error'].splitlines()[0]}")
+        stream.write(f"[set-up] {', '.join(record['scenarios'])}: meshes, motion, passive membranes {what} "
+                     f"(elapsed {time.perf_counter() - start:6.1f} s)\n")
         stream.flush()
 
     # Every scenario runs in a fresh ("spawn", one task per child) worker process with single-threaded
@@ -320,15 +358,36 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
     try:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, max_tasks_per_child=1) as pool:
-            futures = {pool.submit(_worker, s, str(out)): s.name for s in scenarios}
-            for f in as_completed(futures):
-                try:
-                    r = f.result()
-                except Exception as err:  # the worker process itself died (out of memory, ...)
-                    r = ScenarioResult(futures[f], STATUS_FAILED, 0.0, 0.0,
-                                       f"worker died: {type(err).__name__}: {err}")
-                results[r.name] = r
-                line(r)
+            # each group's preparation first; its scenarios are submitted when it is done
+            pending = {pool.submit(_prepare_worker, group[0]): group for group in groups.values()}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for f in sorted(done, key=lambda f: _task_order(pending[f], scenarios)):
+                    task = pending.pop(f)
+                    if isinstance(task, list):  # a preparation
+                        try:
+                            preparation, error = f.result()
+                        except Exception as err:  # the worker process itself died
+                            preparation, error = None, f"worker died: {type(err).__name__}: {err}"
+                        record = {"scenarios": [s.name for s in task], "error": error,
+                                  "wall_time_s": preparation.wall_time_s if preparation is not None else None}
+                        preparations.append(record)
+                        prep_line(record)
+                        for s in task:
+                            if preparation is None:
+                                r = ScenarioResult(s.name, STATUS_FAILED, 0.0, 0.0, f"preparation failed: {error}")
+                                results[r.name] = r
+                                line(r)
+                            else:
+                                pending[pool.submit(_worker, s, str(out), preparation)] = s
+                        continue
+                    try:
+                        r = f.result()
+                    except Exception as err:  # the worker process itself died (out of memory, ...)
+                        r = ScenarioResult(task.name, STATUS_FAILED, 0.0, 0.0,
+                                           f"worker died: {type(err).__name__}: {err}")
+                    results[r.name] = r
+                    line(r)
     finally:
         for var, value in saved.items():
             if value is None:
@@ -340,12 +399,15 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         "versions": _versions(),
         "workers": workers,
         "wall_time_s": time.perf_counter() - start,
+        "preparations": preparations,
         "scenarios": {
             s.name: {
                 "status": results[s.name].status,
                 "torn": list(s.torn_muscles),
                 "reverse": s.reverse,
                 "wall_time_s": results[s.name].wall_time_s,
+                "preparation_wall_time_s": next((p["wall_time_s"] for p in preparations if s.name in p["scenarios"]),
+                                                None),
                 "simulated_s": results[s.name].simulated_s,
                 "error": results[s.name].error,
                 "settings": _settings(s),

@@ -51,7 +51,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from shoulder_drake.membrane_coupling import CouplingLines, CouplingModel
 from shoulder_drake.membrane_step import (MembraneLoads, MembraneState, diagnostics, membrane_loads, step,
                                          surface_point_velocity, wrap_reaction_split)
-from shoulder_drake.muscle_assembly import MuscleAssembly
+from shoulder_drake.muscle_assembly import MuscleAssembly, body_poses
 from shoulder_drake.muscle_basis import ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial
 
 #: Diagnostics per segment, in the order of the ``diagnostics`` output.
@@ -292,7 +292,8 @@ class MembraneMuscles(LeafSystem):
 
 
 def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "membrane_muscles",
-                       settle_initial: bool = True, initial_positions: np.ndarray | None = None) -> MembraneMuscles:
+                       settle_initial: bool = True, initial_positions: np.ndarray | None = None,
+                       initial_state: MembraneState | None = None) -> MembraneMuscles:
     """Add :class:`MembraneMuscles` for ``model`` and wire it to the plant (the plant's state in, spatial
     forces out). Connect ``activations`` yourself (e.g. from the controller); for the implicit coupling,
     simulate with :meth:`shoulder_drake.systems.membrane_coupling.MembraneCoupling.monitor`.
@@ -305,15 +306,13 @@ def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "
             implant, whose humerus is displaced from where the membranes were meshed, and for a motion
             that does not start at the rest pose).
         initial_positions: the plant's joint positions at the start (default: the rest pose).
+        initial_state: the membranes' state at the start, already settled there (e.g. from
+            :func:`shoulder_drake.preparation.prepare`); replaces ``settle_initial``.
     """
     plant = model.plant
-    initial = None
-    if settle_initial:
-        context = plant.CreateDefaultContext()
-        if initial_positions is not None:
-            plant.SetPositions(context, initial_positions)
-        poses = [plant.EvalBodyPoseInWorld(context, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
-        initial = muscles.initial_state(poses, h=plant.time_step())
+    initial = initial_state
+    if initial is None and settle_initial:
+        initial = muscles.initial_state(body_poses(plant, initial_positions), h=plant.time_step())
     system = builder.AddSystem(MembraneMuscles(muscles, plant.time_step(), initial, plant=plant))
     system.set_name(name)
     builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))

@@ -314,7 +314,7 @@ def test_a_mesh_refined_along_the_fibres_stays_quiet():
     while wrap contacts could drop out of a step's contact set (test_membrane_step.py,
     ``test_a_pressed_node_follows_a_receding_surface``); with that fixed the explicit coupling measured
     0.016 rad/s here too, so the difference between the two couplings is no longer tested at this mesh."""
-    from shoulder_drake.diagram import prepare_motion
+    from shoulder_drake.preparation import prepare_motion
     from shoulder_drake.model import build_model
     from shoulder_drake.scenario import Scenario
     from shoulder_drake.systems.inverse_dynamics_controller import ControllerSettings

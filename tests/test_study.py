@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -35,8 +36,13 @@ def tiny_study(tmp_path_factory):
 def test_cli_study_writes_every_file(tiny_study):
     out, proc = tiny_study
     # a progress line per scenario, with elapsed time
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("[")]
+    lines = [ln for ln in proc.stdout.splitlines() if re.match(r"\[\d/8\] ", ln)]
     assert len(lines) == 8 and all("wall" in ln and "elapsed" in ln for ln in lines), proc.stdout
+    # and one per shared set-up: the native scenarios share one, the reverse ones another
+    setups = [ln for ln in proc.stdout.splitlines() if ln.startswith("[set-up] ")]
+    assert len(setups) == 2 and all("wall" in ln and "elapsed" in ln for ln in setups), proc.stdout
+    assert {ln.split(":")[0] for ln in setups} == {"[set-up] intact, ssp, ssp-ssc, ssp-isp-tmi",
+                                                  "[set-up] intact+rev, ssp+rev, ssp-ssc+rev, ssp-isp-tmi+rev"}
     for name in STUDY_SCENARIOS:
         ts = pd.read_csv(out / name / "timeseries.csv")
         for col in TIMESERIES_COLUMNS:
@@ -52,9 +58,11 @@ def test_cli_study_writes_every_file(tiny_study):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["scenarios"]) == set(STUDY_SCENARIOS)
     assert "drake" in summary["versions"] and summary["wall_time_s"] > 0
+    assert sorted(len(p["scenarios"]) for p in summary["preparations"]) == [4, 4]
     for name, entry in summary["scenarios"].items():
         assert entry["status"] == "ok", (name, entry.get("error"))
         assert entry["wall_time_s"] > 0 and entry["settings"]["resolution"] in ("test", [3, 5])
+        assert entry["preparation_wall_time_s"] > 0
         # a 30 deg target cannot show the model's ROM: said in the summary and in the progress line
         assert entry["target_peak_deg"] == pytest.approx(30.0, abs=1.0) and entry["rom_bounded_by_target"]
     assert all("bounded by the target" in ln for ln in lines)
@@ -88,6 +96,10 @@ def test_notebook_executes_on_the_study(tiny_study):
 def test_failing_scenario_is_isolated_and_flagged(tmp_path):
     scenarios = [Scenario.from_name(n, resolution="test", peak_flexion_deg=25.0, raise_duration=0.2, hold_before=0.05)
                  for n in ("intact", "ssp")]
+    # and one whose set-up (shared with no other) fails: a malformed motion-capture file
+    bad_motion = tmp_path / "broken.trc"
+    bad_motion.write_text("PathFileType\t4\t(X/Y/Z)\tbroken.trc\nnot a header\n")
+    scenarios.append(Scenario(name="from-broken-file", motion=bad_motion, resolution="test"))
     os.environ["SHOULDER_DRAKE_INJECT_NAN"] = "ssp@0.1"
     try:
         summary = run_study(scenarios, tmp_path, workers=2)
@@ -102,6 +114,9 @@ def test_failing_scenario_is_isolated_and_flagged(tmp_path):
     assert 0 < len(partial) < len(full)  # the log so far is kept
     assert np.isfinite(partial["jrf_N"]).all()
     assert (tmp_path / "rom.csv").is_file()  # the tables are still made
+    broken = summary["scenarios"]["from-broken-file"]
+    assert broken["status"] == "failed" and "preparation failed" in broken["error"] and "broken.trc" in broken["error"]
+    assert [p["error"] is None for p in summary["preparations"]].count(False) == 1
 
 
 def test_serial_and_parallel_runs_give_identical_tables(tmp_path):
