@@ -19,8 +19,11 @@ its own, with the same code, so the two give the same numbers bit for bit.
 The passive settling is done on *all* segments and each scenario takes its present segments'
 nodes (:func:`~shoulder_drake.membrane_step.join_segment_states`). Segments do not act on one
 another (each node belongs to one segment's elements and touches only rigid wrap surfaces), so
-this is the same state as settling the present segments alone, up to rounding in the shared
-banded solve.
+this is the state the present segments reach settled alone, as long as the settling runs its
+whole step budget (it does in the study: the slowest membranes still creep at its speed
+tolerance; measured bit-identical to settling the present segments alone for ``ssp+rev`` at
+3 x 5 and ``ssp-ssc+rev`` at 9 x 17). Were it to stop early on that tolerance, a torn muscle's
+membranes could keep the others settling a few steps longer than they would alone.
 
 >>> from shoulder_drake.scenario import Scenario
 >>> preparation_key(Scenario.from_name("ssp")) == preparation_key(Scenario.from_name("ssp-isp-tmi"))
