@@ -15,13 +15,11 @@ Outputs are written atomically. Results do not depend on the number of workers.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import platform
 import sys
 import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -34,6 +32,7 @@ from .analysis.rom import MIN_TARGET_PEAK_DEG
 from .analysis.study_io import STATUS_FAILED, STATUS_OK, write_json_atomic, write_timeseries
 from .preparation import preparation_key
 from .scenario import Scenario
+from .worker_processes import ProcessRunner
 
 #: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
 #: 10 kN at the contact's 5e5 N/m (sdf/shoulder.sdf), 15x body weight, far beyond any load of an arm raise, so
@@ -254,6 +253,8 @@ def _peak_rss_mib() -> float:
 
 
 def _worker(scenario: Scenario, out_dir: str, preparation=None) -> ScenarioResult:
+    if os.environ.get("SHOULDER_DRAKE_INJECT_ABORT") == scenario.name:  # test hook: the worker dies (C++ abort)
+        os.abort()
     try:
         return run_scenario(scenario, out_dir, preparation=preparation)
     except Exception as err:  # a bug, not a divergence: still isolated from the other scenarios
@@ -269,12 +270,6 @@ def _prepare_worker(scenario: Scenario):
         return prepare(scenario), None
     except Exception as err:  # bad input (a motion file, a muscle data file): its scenarios fail, not the study
         return None, f"{type(err).__name__}: {err}"
-
-
-def _task_order(task, scenarios: list[Scenario]) -> int:
-    """A finished task's place in the study's scenario order (a preparation: its first scenario's)."""
-    first = task[0] if isinstance(task, list) else task
-    return next(k for k, s in enumerate(scenarios) if s.name == first.name)
 
 
 def _versions() -> dict:
@@ -347,47 +342,42 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
                      f"(elapsed {time.perf_counter() - start:6.1f} s)\n")
         stream.flush()
 
-    # Every scenario runs in a fresh ("spawn", one task per child) worker process with single-threaded
-    # BLAS, also for one worker: the numbers then do not depend on the number of workers or on which
-    # scenario a worker ran before (serial = parallel, bit for bit), the workers do not compete for the
-    # cores, and each scenario's peak memory is its own. The children inherit the BLAS settings from the
-    # environment, which is restored afterwards.
+    # Every set-up and every scenario runs in a fresh ("spawn") worker process of its own with
+    # single-threaded BLAS, also for one worker: the numbers then do not depend on the number of workers or
+    # on what a worker ran before (serial = parallel, bit for bit), the workers do not compete for the
+    # cores, each scenario's peak memory is its own, and a worker that dies fails its own task only
+    # (shoulder_drake.worker_processes). The children inherit the BLAS settings from the environment,
+    # which is restored afterwards.
     blas = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
     saved = {var: os.environ.get(var) for var in blas}
     os.environ.update({var: "1" for var in blas})
     try:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, max_tasks_per_child=1) as pool:
-            # each group's preparation first; its scenarios are submitted when it is done
-            pending = {pool.submit(_prepare_worker, group[0]): group for group in groups.values()}
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for f in sorted(done, key=lambda f: _task_order(pending[f], scenarios)):
-                    task = pending.pop(f)
-                    if isinstance(task, list):  # a preparation
-                        try:
-                            preparation, error = f.result()
-                        except Exception as err:  # the worker process itself died
-                            preparation, error = None, f"worker died: {type(err).__name__}: {err}"
-                        record = {"scenarios": [s.name for s in task], "error": error,
-                                  "wall_time_s": preparation.wall_time_s if preparation is not None else None}
-                        preparations.append(record)
-                        prep_line(record)
-                        for s in task:
-                            if preparation is None:
-                                r = ScenarioResult(s.name, STATUS_FAILED, 0.0, 0.0, f"preparation failed: {error}")
-                                results[r.name] = r
-                                line(r)
-                            else:
-                                pending[pool.submit(_worker, s, str(out), preparation)] = s
-                        continue
-                    try:
-                        r = f.result()
-                    except Exception as err:  # the worker process itself died (out of memory, ...)
-                        r = ScenarioResult(task.name, STATUS_FAILED, 0.0, 0.0,
-                                           f"worker died: {type(err).__name__}: {err}")
-                    results[r.name] = r
-                    line(r)
+        runner = ProcessRunner(workers)
+        tasks = {}
+        for k, group in enumerate(groups.values()):  # each group's set-up first, its scenarios when it is done
+            tasks[("set-up", k)] = group
+            runner.submit(("set-up", k), _prepare_worker, group[0])
+        for key, ok, value in runner.finished():
+            task = tasks.pop(key)
+            if key[0] == "set-up":
+                preparation, error = value if ok else (None, value)
+                record = {"scenarios": [s.name for s in task], "error": error,
+                          "wall_time_s": preparation.wall_time_s if preparation is not None else None}
+                preparations.append(record)
+                prep_line(record)
+                for s in task:
+                    if preparation is None:
+                        r = ScenarioResult(s.name, STATUS_FAILED, 0.0, 0.0, f"preparation failed: {error}")
+                        results[r.name] = r
+                        line(r)
+                    else:
+                        tasks[("scenario", s.name)] = s
+                        runner.submit(("scenario", s.name), _worker, s, str(out), preparation)
+                continue
+            # a scenario; not ok: its worker process died (a C++ abort, out of memory, ...), the others go on
+            r = value if ok else ScenarioResult(task.name, STATUS_FAILED, 0.0, 0.0, value)
+            results[r.name] = r
+            line(r)
     finally:
         for var, value in saved.items():
             if value is None:

@@ -119,6 +119,20 @@ def test_failing_scenario_is_isolated_and_flagged(tmp_path):
     assert [p["error"] is None for p in summary["preparations"]].count(False) == 1
 
 
+def test_a_scenario_whose_worker_dies_fails_alone(tmp_path, monkeypatch):
+    """A worker process that dies (here: a C++-style abort) fails its own scenario, not the running and queued
+    ones (a broken process pool would take them all)."""
+    scenarios = [Scenario.from_name(n, resolution="test", peak_flexion_deg=20.0, raise_duration=0.1, hold_before=0.0)
+                 for n in ("intact", "ssp", "ssp-ssc")]
+    monkeypatch.setenv("SHOULDER_DRAKE_INJECT_ABORT", "ssp")
+    summary = run_study(scenarios, tmp_path, workers=2, validate=False)
+    assert summary["scenarios"]["intact"]["status"] == "ok" and summary["scenarios"]["ssp-ssc"]["status"] == "ok"
+    died = summary["scenarios"]["ssp"]
+    assert died["status"] == "failed" and "worker process died (exit code -6 (SIGABRT))" in died["error"]
+    assert not (tmp_path / "ssp" / "timeseries.csv").exists()
+    assert set(pd.read_csv(tmp_path / "rom.csv")["scenario"]) >= {"intact", "ssp-ssc"}
+
+
 def test_serial_and_parallel_runs_give_identical_tables(tmp_path):
     scenarios = [Scenario.from_name(n, resolution="test", peak_flexion_deg=25.0, raise_duration=0.2, hold_before=0.05)
                  for n in ("intact", "intact+rev")]

@@ -1,0 +1,97 @@
+"""Run tasks each in a fresh worker process, a few at a time; a worker that dies fails its own task only.
+
+The study runs every scenario (and every shared set-up) in a fresh "spawn" process: its numbers then do
+not depend on what ran before in the same process, and its peak memory is its own. A process pool
+(``concurrent.futures``) would do that too, but when one of its workers dies abruptly (a C++ abort, a
+segmentation fault, the out-of-memory killer) the pool breaks and every running and queued task fails
+with it. Here each task has its own process and pipe: a dead process is seen as the end of its pipe
+without a result, and only its task fails, with the exit code (and signal) in the message.
+
+>>> import math
+>>> runner = ProcessRunner(workers=2)
+>>> runner.submit("five", math.factorial, 5)
+>>> runner.submit("bad", math.factorial, -1)
+>>> done = {key: (ok, value if ok else value.splitlines()[0]) for key, ok, value in runner.finished()}
+>>> done["five"], done["bad"]
+((True, 120), (False, 'ValueError: factorial() not defined for negative values'))
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import traceback
+from collections import deque
+from multiprocessing.connection import wait
+from typing import Any, Callable, Hashable, Iterator
+
+
+def _child(conn, fn: Callable, args: tuple) -> None:
+    try:
+        out = (True, fn(*args))
+    except BaseException as err:  # noqa: BLE001 - everything is reported to the parent, nothing raised here
+        out = (False, f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
+    conn.send(out)
+    conn.close()
+
+
+def exit_description(code: int | None) -> str:
+    """A worker's exit code in words: ``exit code 3`` or, killed by a signal, ``exit code -6 (SIGABRT)``.
+
+    >>> exit_description(-6), exit_description(1)
+    ('exit code -6 (SIGABRT)', 'exit code 1')
+    """
+    if code is not None and code < 0:
+        try:
+            return f"exit code {code} ({signal.Signals(-code).name})"
+        except ValueError:
+            pass
+    return f"exit code {code}"
+
+
+class ProcessRunner:
+    """Runs submitted functions, each in a fresh spawned process, at most ``workers`` at a time.
+
+    Args:
+        workers: processes at a time (at least 1).
+
+    Functions and their arguments must be picklable (module-level functions); so must the results. The
+    children inherit the parent's environment at the time they start.
+    """
+
+    def __init__(self, workers: int):
+        self._context = multiprocessing.get_context("spawn")
+        self._workers = max(1, int(workers))
+        self._queue: deque = deque()
+        self._running: dict = {}  # the parent's end of a task's pipe -> (key, process)
+
+    def submit(self, key: Hashable, fn: Callable, *args: Any) -> None:
+        """Queue ``fn(*args)`` under ``key``; it starts when a worker is free (also while :meth:`finished` runs)."""
+        self._queue.append((key, fn, args))
+
+    def _start(self) -> None:
+        while self._queue and len(self._running) < self._workers:
+            key, fn, args = self._queue.popleft()
+            receive, send = self._context.Pipe(duplex=False)
+            process = self._context.Process(target=_child, args=(send, fn, args), daemon=True)
+            process.start()
+            send.close()  # the child holds the only sending end now: its death ends the pipe
+            self._running[receive] = (key, process)
+
+    def finished(self) -> Iterator[tuple[Hashable, bool, Any]]:
+        """Yield ``(key, ok, value)`` as the tasks finish, until none is queued or running: ``value`` is the
+        result, or with ``ok`` False the error (its type, message and traceback, or how the process died)."""
+        self._start()
+        while self._running:
+            for conn in wait(list(self._running)):
+                key, process = self._running.pop(conn)
+                try:
+                    ok, value = conn.recv()
+                except EOFError:  # ended without a result: the process died
+                    process.join()
+                    ok, value = False, f"worker process died ({exit_description(process.exitcode)})"
+                else:
+                    process.join()
+                conn.close()
+                yield key, ok, value
+                self._start()
