@@ -136,7 +136,8 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
 
     Args:
         scenario: the scenario.
-        motion: precomputed targets for this scenario's model (default: :func:`prepare_motion`); only
+        motion: precomputed targets for this scenario's model (default:
+            :func:`~shoulder_drake.preparation.prepare_motion`); only
             without ``preparation``.
         preparation: the scenario's tear-independent set-up (:func:`~shoulder_drake.preparation.prepare`
             of any scenario with the same :func:`~shoulder_drake.preparation.preparation_key`); made here

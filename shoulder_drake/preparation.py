@@ -34,8 +34,10 @@ False
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -46,11 +48,35 @@ from .synthetic_motion import FlexionSpec
 from .systems.inverse_dynamics_controller import ControllerSettings
 
 
+def _exact(value):
+    """``value`` as nested tuples of exact, comparable parts: floats to the last bit (numpy scalars as Python
+    floats, whose repr round-trips; numpy arrays as nested tuples of them, as a tuple of the same numbers
+    gives), dataclasses field by field."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return (type(value).__name__,) + tuple((f.name, _exact(getattr(value, f.name))) for f in dataclasses.fields(value))
+    if isinstance(value, np.ndarray):  # as the nested tuples of its values
+        return _exact(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return tuple(_exact(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((str(k), _exact(v)) for k, v in value.items()))
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
 def preparation_key(scenario: Scenario) -> str:
-    """What a scenario's :class:`Preparation` depends on, as a string: the scenario without its name, torn
-    muscles, controller settings and log period (scenarios with equal keys share one preparation)."""
+    """What a scenario's :class:`Preparation` depends on, as a string: every field of the scenario but its
+    name, torn muscles, controller settings and log period, exactly (scenarios with equal keys share one
+    preparation)."""
     neutral = scenario.replace(name="prepared", torn_muscles=(), controller=ControllerSettings(), log_period=1.0)
-    return repr(neutral)
+    return repr(_exact(neutral))
 
 
 @dataclass(frozen=True)

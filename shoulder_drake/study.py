@@ -269,7 +269,7 @@ def _prepare_worker(scenario: Scenario):
     try:
         return prepare(scenario), None
     except Exception as err:  # bad input (a motion file, a muscle data file): its scenarios fail, not the study
-        return None, f"{type(err).__name__}: {err}"
+        return None, f"{type(err).__name__}: {err}\n{traceback.format_exc()}"
 
 
 def _versions() -> dict:
@@ -351,6 +351,8 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
     blas = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
     saved = {var: os.environ.get(var) for var in blas}
     os.environ.update({var: "1" for var in blas})
+    for s in scenarios:  # an earlier run's log must not pass for this one's (also if this one never starts)
+        (out / s.name / "timeseries.csv").unlink(missing_ok=True)
     try:
         runner = ProcessRunner(workers)
         tasks = {}
@@ -363,7 +365,7 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
                 preparation, error = value if ok else (None, value)
                 record = {"scenarios": [s.name for s in task], "error": error,
                           "wall_time_s": preparation.wall_time_s if preparation is not None else None}
-                preparations.append(record)
+                preparations.insert(sum(1 for p in preparations if p["group"] < key[1]), {"group": key[1], **record})
                 prep_line(record)
                 for s in task:
                     if preparation is None:
@@ -389,7 +391,7 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         "versions": _versions(),
         "workers": workers,
         "wall_time_s": time.perf_counter() - start,
-        "preparations": preparations,
+        "preparations": [{k: v for k, v in p.items() if k != "group"} for p in preparations],
         "scenarios": {
             s.name: {
                 "status": results[s.name].status,

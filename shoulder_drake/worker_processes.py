@@ -26,12 +26,19 @@ from multiprocessing.connection import wait
 from typing import Any, Callable, Hashable, Iterator
 
 
+#: How long a worker may take to exit after it has sent its result (s) before it is killed.
+EXIT_TIMEOUT = 60.0
+
+
 def _child(conn, fn: Callable, args: tuple) -> None:
     try:
         out = (True, fn(*args))
     except BaseException as err:  # noqa: BLE001 - everything is reported to the parent, nothing raised here
         out = (False, f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
-    conn.send(out)
+    try:
+        conn.send(out)
+    except Exception as err:  # e.g. a result that cannot be pickled: say so rather than die silently
+        conn.send((False, f"the worker's result could not be sent: {type(err).__name__}: {err}"))
     conn.close()
 
 
@@ -69,29 +76,68 @@ class ProcessRunner:
         """Queue ``fn(*args)`` under ``key``; it starts when a worker is free (also while :meth:`finished` runs)."""
         self._queue.append((key, fn, args))
 
-    def _start(self) -> None:
+    def _start(self) -> list[tuple[Hashable, bool, Any]]:
+        """Start queued tasks while workers are free; returns the tasks that could not even start."""
+        failed = []
         while self._queue and len(self._running) < self._workers:
             key, fn, args = self._queue.popleft()
             receive, send = self._context.Pipe(duplex=False)
             process = self._context.Process(target=_child, args=(send, fn, args), daemon=True)
-            process.start()
-            send.close()  # the child holds the only sending end now: its death ends the pipe
+            try:
+                process.start()  # pickles fn and args for the child
+            except Exception as err:
+                receive.close()
+                failed.append((key, False, f"the worker could not start: {type(err).__name__}: {err}"))
+                continue
+            finally:
+                send.close()  # the child holds the only sending end now: its death ends the pipe
             self._running[receive] = (key, process)
+        return failed
+
+    def _collect(self, conn) -> tuple[Hashable, bool, Any]:
+        key, process = self._running.pop(conn)
+        try:
+            ok, value = conn.recv()
+        except Exception as err:  # no (whole) result: the process died, or its result cannot be read
+            process.join(EXIT_TIMEOUT)
+            if process.exitcode is None:
+                process.kill()
+                process.join()
+            how = (f"worker process died ({exit_description(process.exitcode)})" if isinstance(err, EOFError)
+                   else f"the worker's result could not be read: {type(err).__name__}: {err} "
+                        f"({exit_description(process.exitcode)})")
+            ok, value = False, how
+        else:
+            process.join(EXIT_TIMEOUT)
+            if process.exitcode is None:  # hangs on its way out: the result is in, so end it
+                process.kill()
+                process.join()
+        conn.close()
+        return key, ok, value
+
+    def close(self) -> None:
+        """Drop what is queued and end what is running (terminate, join, close the pipes)."""
+        self._queue.clear()
+        for conn, (_, process) in list(self._running.items()):
+            process.terminate()
+            process.join(5.0)
+            if process.exitcode is None:
+                process.kill()
+                process.join()
+            conn.close()
+        self._running.clear()
 
     def finished(self) -> Iterator[tuple[Hashable, bool, Any]]:
         """Yield ``(key, ok, value)`` as the tasks finish, until none is queued or running: ``value`` is the
-        result, or with ``ok`` False the error (its type, message and traceback, or how the process died)."""
-        self._start()
-        while self._running:
-            for conn in wait(list(self._running)):
-                key, process = self._running.pop(conn)
-                try:
-                    ok, value = conn.recv()
-                except EOFError:  # ended without a result: the process died
-                    process.join()
-                    ok, value = False, f"worker process died ({exit_description(process.exitcode)})"
-                else:
-                    process.join()
-                conn.close()
-                yield key, ok, value
-                self._start()
+        result, or with ``ok`` False the error (its type, message and traceback, or how the process died).
+
+        If the caller stops early (an exception in its loop, Ctrl-C, leaving the loop), the queued tasks
+        are dropped and the running ones terminated."""
+        try:
+            yield from self._start()
+            while self._running:
+                for conn in wait(list(self._running)):
+                    yield self._collect(conn)
+                    yield from self._start()
+        finally:
+            self.close()

@@ -124,6 +124,8 @@ def test_a_scenario_whose_worker_dies_fails_alone(tmp_path, monkeypatch):
     ones (a broken process pool would take them all)."""
     scenarios = [Scenario.from_name(n, resolution="test", peak_flexion_deg=20.0, raise_duration=0.1, hold_before=0.0)
                  for n in ("intact", "ssp", "ssp-ssc")]
+    (tmp_path / "ssp").mkdir()
+    (tmp_path / "ssp" / "timeseries.csv").write_text("an earlier run's log\n")  # must not pass for this run's
     monkeypatch.setenv("SHOULDER_DRAKE_INJECT_ABORT", "ssp")
     summary = run_study(scenarios, tmp_path, workers=2, validate=False)
     assert summary["scenarios"]["intact"]["status"] == "ok" and summary["scenarios"]["ssp-ssc"]["status"] == "ok"
