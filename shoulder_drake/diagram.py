@@ -104,7 +104,10 @@ class ScenarioDiagram:
         for _ in range(iterations):
             a = self.controller.static_activations(cc)
             state, R_WS, p_WS = self.membranes.current_state(mc)
-            # 0.4 s of membrane time: 80 time constants of the membranes' 200 1/s mass damping
+            # 0.4 s of membrane time. It ends on the step budget, not on v_tol: a slow creep of the least-
+            # stretched membranes (~1e-4 m/s, overdamped by the 200 1/s mass damping) outlasts it. The forces
+            # on the bones have settled by then: measured (intact, 9 x 17, first iteration) within 3 mN of
+            # their values after 3000 steps, the largest being 19 N; within 8 mN after 50 steps.
             settled, _ = settle(self.muscles.membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
             self.membranes.set_membrane_state(mc, settled, activations=a)
         return context

@@ -140,6 +140,10 @@ class MuscleAssembly:
         for k in range(1, ramp_steps + 1):
             x_att = start + (target - start) * k / ramp_steps
             state = step(self.membranes, state, x_att, (target - start) / (ramp_steps * h), R, p, None, h)
+        # Ends on the step budget: with a reverse implant (9 x 17) the humeral muscles' membranes, moved
+        # and partly slack, still creep at up to 4 mm/s after 2000 steps (the girdle's, not moved: 1e-11 m/s);
+        # their passive forces on the bones (3.2 N at most) changed by up to 0.7 N over the last 1900 steps. The
+        # controller's settling (ScenarioDiagram.create_initial_context) follows with activation.
         state, _ = settle(self.membranes, state, R, p, None, h, max_steps=2000, v_tol=1e-6)
         return state
 
