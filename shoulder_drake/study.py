@@ -279,9 +279,30 @@ def _versions() -> dict:
 
     from . import __version__
 
-    return {"shoulder_drake": __version__, "drake": getattr(pydrake, "__version__", "unknown"), "numpy": np.__version__,
+    return {"shoulder_drake": __version__, "shoulder_drake_commit": code_commit(),
+            "drake": getattr(pydrake, "__version__", "unknown"), "numpy": np.__version__,
             "scipy": scipy.__version__, "pandas": pd.__version__, "matplotlib": matplotlib.__version__,
             "python": sys.version.split()[0], "platform": platform.platform(), "cpu_count": os.cpu_count()}
+
+
+def code_commit(folder: str | Path | None = None) -> str | None:
+    """The git commit of the code that runs (of ``folder``, default this package's checkout), with "+dirty"
+    if its tracked files have uncommitted changes; None outside a git checkout or without git. Recorded in
+    ``summary.json`` so that a result can be traced to the code that made it."""
+    import subprocess
+
+    where = Path(folder) if folder is not None else Path(__file__).resolve().parent
+    try:
+        def git(*args):
+            return subprocess.run(["git", "-C", str(where), *args], capture_output=True, text=True, timeout=10)
+
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return None
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+        return head.stdout.strip() + ("+dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def _settings(s: Scenario) -> dict:

@@ -58,6 +58,8 @@ def test_cli_study_writes_every_file(tiny_study):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["scenarios"]) == set(STUDY_SCENARIOS)
     assert "drake" in summary["versions"] and summary["wall_time_s"] > 0
+    commit = summary["versions"]["shoulder_drake_commit"]  # the code that made the results (None outside git)
+    assert commit is None or re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", commit), commit
     assert sorted(len(p["scenarios"]) for p in summary["preparations"]) == [4, 4]
     for name, entry in summary["scenarios"].items():
         assert entry["status"] == "ok", (name, entry.get("error"))
@@ -117,6 +119,23 @@ def test_failing_scenario_is_isolated_and_flagged(tmp_path):
     broken = summary["scenarios"]["from-broken-file"]
     assert broken["status"] == "failed" and "preparation failed" in broken["error"] and "broken.trc" in broken["error"]
     assert [p["error"] is None for p in summary["preparations"]].count(False) == 1
+
+
+def test_the_code_commit_is_recorded(tmp_path):
+    from shoulder_drake.study import code_commit
+
+    assert code_commit(tmp_path) is None  # not a git checkout
+    if subprocess.run(["git", "--version"], capture_output=True).returncode != 0:
+        pytest.skip("git is not installed")
+    git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / "f.txt").write_text("a\n")
+    subprocess.run([*git, "add", "f.txt"], check=True)
+    subprocess.run([*git, "commit", "-qm", "c"], check=True)
+    head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert code_commit(tmp_path) == head
+    (tmp_path / "f.txt").write_text("b\n")
+    assert code_commit(tmp_path) == head + "+dirty"
 
 
 def test_a_scenario_whose_worker_dies_fails_alone(tmp_path, monkeypatch):
