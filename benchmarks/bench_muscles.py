@@ -33,11 +33,10 @@ import time
 import numpy as np
 import scipy
 from pydrake.multibody.math import SpatialVelocity
-from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from shoulder_drake.model import build_model
-from shoulder_drake.muscle_assembly import assemble_muscles
+from shoulder_drake.muscle_assembly import assemble_muscles, body_poses
 from shoulder_drake.systems.membrane_muscles import MembraneMuscles
 
 #: The default resolution of :func:`assemble_muscles` (nodes across, nodes along).
@@ -69,9 +68,7 @@ def time_resolution(resolution: tuple[int, int], steps: int, warmup: int) -> dic
     t_assemble = time.perf_counter() - t0
     system = MembraneMuscles(muscles, TIME_STEP)
     context = system.CreateDefaultContext()
-    plant_context = plant.CreateDefaultContext()  # rest pose: all joint positions zero
-    poses = [plant.EvalBodyPoseInWorld(plant_context, plant.get_body(BodyIndex(i)))
-             for i in range(plant.num_bodies())]
+    poses = body_poses(plant)  # rest pose: all joint positions zero
     system.GetInputPort("body_poses").FixValue(context, poses)
     system.GetInputPort("body_spatial_velocities").FixValue(
         context, [SpatialVelocity.Zero() for _ in poses])

@@ -509,8 +509,8 @@ def rest_state(model: MembraneModel) -> MembraneState:
 
 def split_segment_states(model: MembraneModel, state: MembraneState) -> dict[str, MembraneState]:
     """``state`` of ``model`` cut into one state per segment (segment name -> its nodes, in node order)."""
-    return {name: MembraneState(x=state.x[model.node_segment == k].copy(), v=state.v[model.node_segment == k].copy())
-            for k, name in enumerate(model.segment_names)}
+    masks = ((name, model.node_segment == k) for k, name in enumerate(model.segment_names))
+    return {name: MembraneState(x=state.x[mask].copy(), v=state.v[mask].copy()) for name, mask in masks}
 
 
 def join_segment_states(model: MembraneModel, parts: dict[str, MembraneState]) -> MembraneState:
@@ -520,20 +520,17 @@ def join_segment_states(model: MembraneModel, parts: dict[str, MembraneState]) -
     Raises:
         ValueError: if a segment of ``model`` is missing from ``parts`` or has another node count.
     """
-    xs, vs = [], []
-    for k, name in enumerate(model.segment_names):
-        n = int(np.count_nonzero(model.node_segment == k))
+    if np.any(np.diff(model.node_segment) < 0):  # build_model numbers the nodes segment by segment
+        raise ValueError("the model's nodes are not ordered by segment")
+    counts = np.bincount(model.node_segment, minlength=model.n_segments)
+    for name, n in zip(model.segment_names, counts):
         part = parts.get(name)
         if part is None or part.x.shape != (n, 3) or part.v.shape != (n, 3):
             raise ValueError(f"no state of {n} nodes for segment {name!r} "
                              f"(given: {sorted((s, len(p.x)) for s, p in parts.items())})")
-        xs.append(part.x)
-        vs.append(part.v)
-    # node order is segment by segment (build_model), so concatenating in segment order restores it
-    if len(xs) and np.any(np.diff(model.node_segment) < 0):
-        raise ValueError("the model's nodes are not ordered by segment")
-    return MembraneState(x=np.concatenate(xs).reshape(-1, 3) if xs else np.zeros((0, 3)),
-                         v=np.concatenate(vs).reshape(-1, 3) if vs else np.zeros((0, 3)))
+    chosen = [parts[name] for name in model.segment_names]
+    return MembraneState(x=np.concatenate([p.x for p in chosen] + [np.zeros((0, 3))]),
+                         v=np.concatenate([p.v for p in chosen] + [np.zeros((0, 3))]))
 
 
 def _check_inputs(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,

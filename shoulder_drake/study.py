@@ -19,7 +19,6 @@ import os
 import platform
 import sys
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -30,7 +29,7 @@ import pandas as pd
 from .analysis.joint_load import joint_load_columns
 from .analysis.rom import MIN_TARGET_PEAK_DEG
 from .analysis.study_io import STATUS_FAILED, STATUS_OK, write_json_atomic, write_timeseries
-from .preparation import preparation_key
+from .preparation import prepare, preparation_key
 from .scenario import Scenario
 from .worker_processes import ProcessRunner
 
@@ -253,23 +252,11 @@ def _peak_rss_mib() -> float:
 
 
 def _worker(scenario: Scenario, out_dir: str, preparation=None) -> ScenarioResult:
+    """One scenario in a worker process; an exception (a bug, not a divergence) is reported by the
+    :class:`~shoulder_drake.worker_processes.ProcessRunner` and fails this scenario only."""
     if os.environ.get("SHOULDER_DRAKE_INJECT_ABORT") == scenario.name:  # test hook: the worker dies (C++ abort)
         os.abort()
-    try:
-        return run_scenario(scenario, out_dir, preparation=preparation)
-    except Exception as err:  # a bug, not a divergence: still isolated from the other scenarios
-        return ScenarioResult(scenario.name, STATUS_FAILED, 0.0, 0.0,
-                              f"{type(err).__name__}: {err}\n{traceback.format_exc()}")
-
-
-def _prepare_worker(scenario: Scenario):
-    """(the :class:`~shoulder_drake.preparation.Preparation`, None) or (None, the error)."""
-    from .preparation import prepare
-
-    try:
-        return prepare(scenario), None
-    except Exception as err:  # bad input (a motion file, a muscle data file): its scenarios fail, not the study
-        return None, f"{type(err).__name__}: {err}\n{traceback.format_exc()}"
+    return run_scenario(scenario, out_dir, preparation=preparation)
 
 
 def _versions() -> dict:
@@ -292,10 +279,11 @@ def code_commit(folder: str | Path | None = None) -> str | None:
     import subprocess
 
     where = Path(folder) if folder is not None else Path(__file__).resolve().parent
-    try:
-        def git(*args):
-            return subprocess.run(["git", "-C", str(where), *args], capture_output=True, text=True, timeout=10)
 
+    def git(*args):
+        return subprocess.run(["git", "-C", str(where), *args], capture_output=True, text=True, timeout=10)
+
+    try:
         head = git("rev-parse", "HEAD")
         if head.returncode != 0:
             return None
@@ -343,7 +331,7 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
     groups: dict[str, list[Scenario]] = {}
     for s in scenarios:
         groups.setdefault(preparation_key(s), []).append(s)
-    preparations: list[dict] = []
+    preparations: dict[int, dict] = {}  # group -> its set-up's record
 
     def line(r: ScenarioResult) -> None:
         tail = f"ok, {r.simulated_s:.2f} s simulated" if r.status == STATUS_OK else f"FAILED: {r.error.splitlines()[0]}"
@@ -379,14 +367,15 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         tasks = {}
         for k, group in enumerate(groups.values()):  # each group's set-up first, its scenarios when it is done
             tasks[("set-up", k)] = group
-            runner.submit(("set-up", k), _prepare_worker, group[0])
+            runner.submit(("set-up", k), prepare, group[0])
         for key, ok, value in runner.finished():
             task = tasks.pop(key)
             if key[0] == "set-up":
-                preparation, error = value if ok else (None, value)
+                # not ok: bad input (a motion file, a muscle data file) or a dead worker; its scenarios fail
+                preparation, error = (value, None) if ok else (None, value)
                 record = {"scenarios": [s.name for s in task], "error": error,
                           "wall_time_s": preparation.wall_time_s if preparation is not None else None}
-                preparations.insert(sum(1 for p in preparations if p["group"] < key[1]), {"group": key[1], **record})
+                preparations[key[1]] = record
                 prep_line(record)
                 for s in task:
                     if preparation is None:
@@ -412,14 +401,15 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         "versions": _versions(),
         "workers": workers,
         "wall_time_s": time.perf_counter() - start,
-        "preparations": [{k: v for k, v in p.items() if k != "group"} for p in preparations],
+        "preparations": [preparations[k] for k in sorted(preparations)],
         "scenarios": {
             s.name: {
                 "status": results[s.name].status,
                 "torn": list(s.torn_muscles),
                 "reverse": s.reverse,
                 "wall_time_s": results[s.name].wall_time_s,
-                "preparation_wall_time_s": next((p["wall_time_s"] for p in preparations if s.name in p["scenarios"]),
+                "preparation_wall_time_s": next((p["wall_time_s"] for p in preparations.values()
+                                                 if s.name in p["scenarios"]),
                                                 None),
                 "simulated_s": results[s.name].simulated_s,
                 "error": results[s.name].error,

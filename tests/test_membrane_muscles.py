@@ -23,7 +23,7 @@ from pydrake.systems.framework import DiagramBuilder
 from shoulder_drake.membrane_fem import internal_forces
 from shoulder_drake.membrane_step import MembraneState, kinetic_energy
 from shoulder_drake.model import DEFAULT_TIME_STEP, build_model
-from shoulder_drake.muscle_assembly import assemble_muscles
+from shoulder_drake.muscle_assembly import assemble_muscles, body_poses
 from shoulder_drake.muscle_data import muscle_names
 from shoulder_drake.obj_mesh import load_obj, point_mesh_distance
 from shoulder_drake.systems.membrane_muscles import DIAGNOSTIC_FIELDS, AddMembraneMuscles, MembraneMuscles
@@ -38,8 +38,7 @@ H = DEFAULT_TIME_STEP  # the plant's and the system's 1 ms step
 
 def _rest_poses(plant) -> list:
     """Poses of all plant bodies at the rest pose (all joint positions zero), by body index."""
-    context = plant.CreateDefaultContext()
-    return [plant.EvalBodyPoseInWorld(context, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
+    return body_poses(plant)
 
 
 class _Standalone:

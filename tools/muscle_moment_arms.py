@@ -62,7 +62,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.tree import BodyIndex
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -71,6 +70,7 @@ from shoulder_drake.diagram import build_scenario_diagram  # noqa: E402
 from shoulder_drake.membrane_step import (  # noqa: E402
     MembraneLoads, MembraneState, SegmentDiagnostics, diagnostics, membrane_loads, settle, wrap_reaction_split,
 )
+from shoulder_drake.muscle_assembly import body_poses  # noqa: E402
 from shoulder_drake.paths import data_file, reference_dir  # noqa: E402
 from shoulder_drake.scenario import Scenario, parse_resolution  # noqa: E402
 
@@ -147,9 +147,8 @@ def settle_membranes(sd, q: np.ndarray, activation: float) -> SettledMembranes:
     context = sd.diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(plant_context, q)
-    X_WB = [plant.EvalBodyPoseInWorld(plant_context, plant.get_body(BodyIndex(i))) for i in range(plant.num_bodies())]
     membrane_context = sd.membranes.GetMyMutableContextFromRoot(context)
-    sd.membranes.set_membrane_state(membrane_context, sd.muscles.initial_state(X_WB, h=plant.time_step()))
+    sd.membranes.set_membrane_state(membrane_context, sd.muscles.initial_state(body_poses(plant, q), h=plant.time_step()))
     a = np.full(len(membranes.segment_names), float(activation))
     state, R_WS, p_WS = sd.membranes.current_state(membrane_context)
     state, steps = settle(membranes, state, R_WS, p_WS, a, max_steps=SETTLE_MAX_STEPS, v_tol=SETTLE_SPEED)
