@@ -81,9 +81,12 @@ def main(argv=None) -> int:
     parser.add_argument("--start", type=float, default=0.0, help="simulated time to advance to first (s)")
     parser.add_argument("--profile", action="store_true", help="split the step into its parts")
     parser.add_argument("--cprofile", default=None, help="write a cProfile of the timed steps to this file")
+    parser.add_argument("--coupling-lines", default="body", choices=("body", "patch"),
+                        help="the plant's coupling constraints: at most six per bone, or one per patch direction")
     args = parser.parse_args(argv)
     timer = install_part_timer() if args.profile else None
-    scenario = Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution))
+    scenario = Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution),
+                                  coupling_lines=args.coupling_lines)
     t0 = time.perf_counter()
     sd = build_scenario_diagram(scenario)
     build_s = time.perf_counter() - t0

@@ -29,15 +29,18 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import EventStatus
 
 from shoulder_drake.muscles.assembly import MuscleAssembly
-from shoulder_drake.muscles.coupling import CouplingLines
+from shoulder_drake.muscles.coupling import LINES_PER_BODY, CouplingLines
 
 #: Distance from P to the anchor point Q (m).
 LEVER = 1.0
 
 
-def coupling_slot_counts(muscles: MuscleAssembly, plant: MultibodyPlant) -> dict[str, int]:
+def coupling_slot_counts(muscles: MuscleAssembly, plant: MultibodyPlant, coupling_lines: str = "body"
+                         ) -> dict[str, int]:
     """Constraints each bone needs at most (body name -> count): three lines per attached node and one per
-    wrap pair on the bone's surfaces; bodies welded to the world need none."""
+    wrap pair on the bone's surfaces, or at most six with ``coupling_lines="body"`` (the
+    :class:`~shoulder_drake.systems.membrane_muscles.MembraneMuscles` option); bodies welded to the world
+    need none."""
     welded = {int(b.index()) for b in plant.GetBodiesWeldedTo(plant.world_body())}
     m = muscles.membranes
     counts: dict[str, int] = {}
@@ -47,7 +50,7 @@ def coupling_slot_counts(muscles: MuscleAssembly, plant: MultibodyPlant) -> dict
         n = 3 * int(np.sum(muscles.attached_body == b))
         n += int(np.sum(muscles.surface_body[m.pair_surface] == b)) if len(m.pair_node) else 0
         if n:
-            counts[plant.get_body(BodyIndex(int(b))).name()] = n
+            counts[plant.get_body(BodyIndex(int(b))).name()] = min(n, LINES_PER_BODY) if coupling_lines == "body" else n
     return counts
 
 

@@ -55,6 +55,9 @@ from shoulder_drake.muscles.integrator import step, surface_point_velocity
 from shoulder_drake.muscles.loads import MembraneLoads, diagnostics, membrane_loads, wrap_reaction_split
 from shoulder_drake.muscles.membranes import MembraneState
 
+#: The forms of the ``coupling_lines`` output (:class:`MembraneMuscles`).
+COUPLING_LINES = ("body", "patch")
+
 #: Diagnostics per segment, in the order of the ``diagnostics`` output.
 DIAGNOSTIC_FIELDS = ("origin_force_N", "insertion_force_N", "mean_stretch", "max_stretch", "wrap_contacts",
                      "max_wrap_depth_m")
@@ -94,11 +97,14 @@ class MembraneMuscles(LeafSystem):
             the membranes were stepped with, the reactions are exactly the membranes' penalty reactions
             (:func:`shoulder_drake.muscles.basis.wrap_reactions_per_activation`). False: the reactions are
             passive (fixed at the state), the exact split of the forces at a fixed state.
+        coupling_lines: "body" (default): the ``coupling_lines`` output gives at most six lines per bone, the
+            same coupling exactly (:func:`shoulder_drake.muscles.coupling.per_body_lines`); "patch": a line per
+            direction of each lumped half patch (~210 at the default mesh), for comparison.
     """
 
     def __init__(self, muscles: MuscleAssembly, time_step: float, initial_state: MembraneState | None = None,
                  plant=None, fixed_bodies: tuple[int, ...] | None = None,
-                 wrap_reactions_follow_activation: bool = True):
+                 wrap_reactions_follow_activation: bool = True, coupling_lines: str = "body"):
         super().__init__()
         self._m = muscles
         self._model = muscles.membranes
@@ -125,8 +131,10 @@ class MembraneMuscles(LeafSystem):
                                                              AbstractValue.Make([SpatialVelocity()]))
             pose_tickets = {self._poses.ticket(), self._velocities.ticket()}
         self._wrap_follows_activation = bool(wrap_reactions_follow_activation)
+        if coupling_lines not in COUPLING_LINES:
+            raise ValueError(f"coupling_lines must be one of {COUPLING_LINES}, got {coupling_lines!r}")
         self._coupling = CouplingModel(self._model, muscles.attached_body, muscles.surface_body,
-                                       skip_bodies=tuple(fixed_bodies or ()))
+                                       skip_bodies=tuple(fixed_bodies or ()), per_body=coupling_lines == "body")
         self._activations = self.DeclareVectorInputPort("activations", S)
 
         # Attached nodes and wrap contacts -> bodies (sums over nodes as one matrix product per step).
@@ -294,7 +302,7 @@ class MembraneMuscles(LeafSystem):
 
 def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "membrane_muscles",
                        settle_initial: bool = True, initial_positions: np.ndarray | None = None,
-                       initial_state: MembraneState | None = None) -> MembraneMuscles:
+                       initial_state: MembraneState | None = None, coupling_lines: str = "body") -> MembraneMuscles:
     """Add :class:`MembraneMuscles` for ``model`` and wire it to the plant (the plant's state in, spatial
     forces out). Connect ``activations`` yourself (e.g. from the controller); for the implicit coupling,
     simulate with :meth:`shoulder_drake.systems.membrane_coupling.MembraneCoupling.monitor`.
@@ -309,12 +317,15 @@ def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "
         initial_positions: the plant's joint positions at the start (default: the rest pose).
         initial_state: the membranes' state at the start, already settled there (e.g. from
             :func:`shoulder_drake.study.preparation.prepare`); replaces ``settle_initial``.
+        coupling_lines: as for :class:`MembraneMuscles` (the plant's coupling slots must be counted the same
+            way: :func:`shoulder_drake.systems.membrane_coupling.coupling_slot_counts`).
     """
     plant = model.plant
     initial = initial_state
     if initial is None and settle_initial:
         initial = muscles.initial_state(body_poses(plant, initial_positions), h=plant.time_step())
-    system = builder.AddSystem(MembraneMuscles(muscles, plant.time_step(), initial, plant=plant))
+    system = builder.AddSystem(MembraneMuscles(muscles, plant.time_step(), initial, plant=plant,
+                                               coupling_lines=coupling_lines))
     system.set_name(name)
     builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
     builder.Connect(system.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())

@@ -45,11 +45,13 @@ functions below build one per call.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shoulder_drake.muscles.basis import cross3
 from shoulder_drake.muscles.element_forces import evaluate
 from shoulder_drake.muscles.elements import line_stretch
 from shoulder_drake.muscles.integrator import contact_stiffness_factor
@@ -106,15 +108,19 @@ class CouplingModel:
         skip_bodies: bodies to leave out (welded to the world: nothing to make implicit).
         lump: lump per attachment and per contact patch (see :meth:`lines`).
         min_line_mass: lines with h² k below this [kg] are left out.
+        per_body: give the lines of each bone as at most six lines of the same spatial stiffness
+            (:func:`per_body_lines`: the same coupling exactly, far fewer constraints for the plant).
     """
 
     def __init__(self, model: MembraneModel, attached_body: ArrayLike, surface_body: ArrayLike | None = None, *,
-                 skip_bodies: tuple[int, ...] = (), lump: bool = True, min_line_mass: float = MIN_LINE_MASS):
+                 skip_bodies: tuple[int, ...] = (), lump: bool = True, min_line_mass: float = MIN_LINE_MASS,
+                 per_body: bool = False):
         self.model = model
         self.attached_body = np.asarray(attached_body, dtype=np.int64)
         self.surface_body = None if surface_body is None else np.asarray(surface_body, dtype=np.int64)
         self.skip = np.asarray(skip_bodies, dtype=np.int64)
         self.lump = lump
+        self.per_body = bool(per_body)
         self.min_line_mass = float(min_line_mass)
         # K_P as one gather from the elements' (9, 9, E) stiffness and one bincount: the (i, j) node pairs
         # of each element that are attached to the same body, rows of node i, columns of node j.
@@ -187,7 +193,8 @@ class CouplingModel:
         lines from ~520 to ~190 at the 6 x 6 mesh (each costs the plant's solver time). One block per
         patch was not enough: at 6 x 17 with frozen activations the bones then rang at 0.6 rad/s per
         step, 0.1-0.16 with halves or without lumping (measured). Without ``lump``, every attached node
-        gives up to three lines and every contact one.
+        gives up to three lines and every contact one. With ``per_body`` the lines of each bone are then
+        given as at most six lines of exactly the same stiffness and known force (:func:`per_body_lines`).
 
         Args:
             x, v: (N, 3) node positions [m] and velocities [m/s], world; the attached nodes' velocities
@@ -241,7 +248,108 @@ class CouplingModel:
         if not parts:
             return CouplingLines.empty()
         b, p, e, k, vp = (np.concatenate(z) for z in zip(*parts))
-        return CouplingLines(b, p.reshape(-1, 3), e.reshape(-1, 3), k, vp.reshape(-1, 3))
+        lines = CouplingLines(b, p.reshape(-1, 3), e.reshape(-1, 3), k, vp.reshape(-1, 3))
+        return per_body_lines(lines) if self.per_body else lines
+
+
+#: Most lines a bone needs with :func:`per_body_lines`: the rank of a 6 x 6 spatial stiffness.
+LINES_PER_BODY = 6
+
+
+def per_body_lines(lines: CouplingLines, rel_floor: float = 1e-12) -> CouplingLines:
+    """The same coupling as ``lines``, exactly, with at most six lines per bone.
+
+    On one bone the lines act together as the spatial stiffness K = Σ k l lᵀ and the known generalized
+    force b = Σ k l (e·v_P), with l = ((P − C) × e, e) the unit line wrench of each line about a point C of
+    the bone (moment, force): the plant step feels −h (K V⁺ − b) for the bone's twist V⁺ at the step's end,
+    and nothing else of the lines. Any K that is a sum of line springs has a zero-trace coupling block
+    (tr[(P − C)×] eeᵀ = 0), and such a K of rank r is again a sum of exactly r line springs (Huang & Schimmels
+    1998, "The bounds and realization of spatial stiffnesses achieved with simple springs connected in
+    parallel", IEEE Trans. Robot. Autom. 14(3)): with K = W Wᵀ (W of rank r), a wrench w = (m, f) is a line's
+    (zero pitch) when m·f = 0, i.e. wᵀ Δ w = 0 with Δ = [[0, I], [I, 0]]; the symmetric r x r matrix
+    C = Wᵀ Δ W has zero trace, so r − 1 plane rotations Q make its diagonal zero, and the columns of W Q are
+    r line wrenches whose springs sum to K. Each new line's point velocity is that of the twist K⁺ b at its
+    point, so the new lines give the same b (it is the bone's point velocity along the line, and all of it
+    where K has full rank).
+
+    The lines of each bone are written about their stiffness-weighted centroid C with the lengths scaled by
+    their stiffness-weighted radius about it (a well-conditioned W); modes of K below ``rel_floor`` times
+    its largest are left out (their share of K is below that). The point of each new line is its point
+    nearest C. Fewer, stiffer constraints are what the plant's solver and the parameter writes cost
+    (~210 lines at the default mesh -> at most 6 per bone).
+    """
+    if not len(lines):
+        return lines
+    bodies, inv = np.unique(lines.body, return_inverse=True)
+    inv = inv.ravel()
+    B, k, e = len(bodies), lines.stiffness, lines.e_W
+    ksum = np.bincount(inv, k, minlength=B)
+    c = np.stack([np.bincount(inv, k * lines.p_WP[:, i], minlength=B) for i in range(3)], axis=1) / ksum[:, None]
+    r = lines.p_WP - c[inv]
+    L = np.maximum(np.sqrt(np.bincount(inv, k * (r * r).sum(axis=1), minlength=B) / ksum), 1e-6)
+    lw = np.concatenate([cross3(r, e) / L[inv, None], e], axis=1)  # (n, 6): unit wrenches (moment / L, force)
+    pairs = k[:, None, None] * lw[:, :, None] * lw[:, None, :]
+    K = np.bincount((36 * inv[:, None] + np.arange(36)).ravel(), pairs.ravel(), minlength=36 * B).reshape(B, 6, 6)
+    kv = k * np.einsum("nk,nk->n", e, lines.v_WP)
+    bias = np.bincount((6 * inv[:, None] + np.arange(6)).ravel(), (kv[:, None] * lw).ravel(),
+                       minlength=6 * B).reshape(B, 6)
+    lam_all, V_all = np.linalg.eigh(K)
+    parts = []
+    for j, b in enumerate(bodies):
+        keep = lam_all[j] > rel_floor * max(lam_all[j, -1], 0.0)
+        lam, V = lam_all[j, keep], V_all[j][:, keep]
+        if not len(lam):
+            continue
+        W = V * np.sqrt(lam)  # K = W Wᵀ on its range
+        C = W[:3].T @ W[3:]
+        Wq = W @ _zero_diagonal_basis(C + C.T)  # columns: line wrenches (m / L, f) with m·f = 0
+        m, f = Wq[:3].T * L[j], Wq[3:].T
+        fn = np.sqrt((f * f).sum(axis=1))
+        if np.any(fn <= 1e-300):
+            raise FloatingPointError(f"body {b}: a coupling mode without force (a pure couple): cannot be a line")
+        e_new = f / fn[:, None]
+        m_perp = m - (m * e_new).sum(axis=1)[:, None] * e_new
+        p_new = c[j] + cross3(e_new, m_perp) / fn[:, None]
+        # the twist that gives b: K V = b on K's range, V = V_r Λ⁻¹ V_rᵀ b (scaled: (ω L, v_C))
+        twist = V @ ((V.T @ bias[j]) / lam)
+        v_new = twist[3:] + cross3(twist[:3] / L[j], p_new - c[j])
+        parts.append((np.full(len(fn), b, dtype=np.int64), p_new, e_new, fn * fn, v_new))
+    if not parts:
+        return CouplingLines.empty()
+    body, p, e, k, v = (np.concatenate(z) for z in zip(*parts))
+    return CouplingLines(body, p, e, k, v)
+
+
+def _zero_diagonal_basis(C: NDArray) -> NDArray:
+    """An orthogonal Q with Qᵀ C Q of zero diagonal, for a symmetric C of (near) zero trace: plane rotations,
+    each zeroing one diagonal entry against one of the other sign (the last entry is then the trace).
+    Plain floats: C is at most 6 x 6, where numpy's per-call overhead is the whole cost."""
+    n = len(C)
+    A = C.tolist()
+    Q = [[1.0 if r == c else 0.0 for c in range(n)] for r in range(n)]
+    todo = list(range(n))
+    scale = max(max(abs(x) for x in row) for row in A) if n else 0.0
+    while len(todo) > 1:
+        i = max(todo, key=lambda t: A[t][t])
+        j = min(todo, key=lambda t: A[t][t])
+        a, dd, bb = A[i][i], A[j][j], A[i][j]
+        if a <= 1e-15 * scale or dd >= -1e-15 * scale:
+            break  # what is left is zero (to rounding)
+        # new A_ii = a cos² + 2 bb cos sin + dd sin² = 0: t = tan θ solves a + 2 bb t + dd t² = 0 (a dd < 0)
+        disc = math.sqrt(bb * bb - a * dd)
+        t = min(((-bb + disc) / dd, (-bb - disc) / dd), key=abs)
+        co = 1.0 / math.sqrt(1.0 + t * t)
+        si = t * co
+        # basis vector i -> co e_i + si e_j, j -> -si e_i + co e_j: the columns of A and Q, then A's rows
+        for M in (A, Q):
+            for row in M:
+                ci, cj = row[i], row[j]
+                row[i], row[j] = co * ci + si * cj, co * cj - si * ci
+        ri, rj = A[i], A[j]
+        A[i] = [co * x + si * y for x, y in zip(ri, rj)]
+        A[j] = [co * y - si * x for x, y in zip(ri, rj)]
+        todo.remove(i)
+    return np.array(Q).reshape(n, n)
 
 
 def attachment_stiffness(model: MembraneModel, x: ArrayLike, activation: ArrayLike, h: float,
@@ -307,9 +415,9 @@ def coupling_lines(model: MembraneModel, x: ArrayLike, v: ArrayLike, activation:
                    attached_body: ArrayLike, *, surfaces: tuple[ArrayLike, ArrayLike] | None = None,
                    surface_body: ArrayLike | None = None, surface_velocity=None,
                    skip_bodies: tuple[int, ...] = (), lump: bool = True,
-                   min_line_mass: float = MIN_LINE_MASS) -> CouplingLines:
+                   min_line_mass: float = MIN_LINE_MASS, per_body: bool = False) -> CouplingLines:
     """:meth:`CouplingModel.lines` in one call (builds the index maps each time; a system keeps a
     :class:`CouplingModel`)."""
     return CouplingModel(model, attached_body, surface_body, skip_bodies=skip_bodies, lump=lump,
-                         min_line_mass=min_line_mass).lines(x, v, activation, h, surfaces=surfaces,
+                         min_line_mass=min_line_mass, per_body=per_body).lines(x, v, activation, h, surfaces=surfaces,
                                                             surface_velocity=surface_velocity)

@@ -167,14 +167,15 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         # depends on the meshes: assemble on a first, bare model (same bodies and indices, 0.07 s to build).
         bare = build_model(DiagramBuilder(), scenario, time_step=scenario.time_step_s)
         muscles = assemble_muscles(bare, **assembly)
-        slots = coupling_slot_counts(muscles, bare.plant)
+        slots = coupling_slot_counts(muscles, bare.plant, scenario.coupling_lines)
     model = build_model(builder, scenario, time_step=scenario.time_step_s, mesh_dir=scenario.mesh_dir,
                         coupling_slots=slots)
     if not scenario.implicit_coupling:
         muscles = assemble_muscles(model, **assembly)
     membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0],
                                    initial_state=join_segment_states(muscles.membranes,
-                                                                     preparation.initial_segments))
+                                                                     preparation.initial_segments),
+                                   coupling_lines=scenario.coupling_lines)
     coupling = (MembraneCoupling(model.plant, model.coupling_slots, model.bodies["thorax"])
                 if scenario.implicit_coupling else None)
     names = tuple(n for n, f in model.landmark_frames.items() if f.body().name() != "thorax")

@@ -76,9 +76,10 @@ def _exact(value):
 
 def preparation_key(scenario: Scenario) -> str:
     """What a scenario's :class:`Preparation` depends on, as a string: every field of the scenario but its
-    name, torn muscles, controller settings and log period, exactly (scenarios with equal keys share one
-    preparation)."""
-    neutral = scenario.replace(name="prepared", torn=(), controller=ControllerSettings(), log_period_s=1.0)
+    name, torn muscles, controller settings, log period and the form of the coupling lines, exactly
+    (scenarios with equal keys share one preparation)."""
+    neutral = scenario.replace(name="prepared", torn=(), controller=ControllerSettings(), log_period_s=1.0,
+                               coupling_lines="body")
     return repr(_exact(neutral))
 
 

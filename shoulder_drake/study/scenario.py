@@ -85,6 +85,9 @@ class Scenario:
         implicit_coupling: the bones feel the membranes' stiffness within their step
             (:mod:`shoulder_drake.muscles.coupling`); False leaves the membrane forces explicit over the
             plant's step, which is unstable for meshes refined along the fibres (for comparison only).
+        coupling_lines: how the plant carries the implicit coupling: "body" (at most six constraints per
+            bone, the same stiffness exactly; :func:`shoulder_drake.muscles.coupling.per_body_lines`) or
+            "patch" (one per direction of each lumped half patch, ~210 at the default mesh; slower).
         muscles: a muscle data file (the format of ``sdf/muscles.toml``: segments, lines, fibre
             parameters, wrap surfaces) in place of the built-in one, e.g. for a sensitivity study or
             subject-specific data; None for ``sdf/muscles.toml``.
@@ -107,6 +110,7 @@ class Scenario:
     membranes: MembraneSettings = field(default_factory=MembraneSettings)
     mesh_dir: Path | None = None
     implicit_coupling: bool = True
+    coupling_lines: str = "body"
     muscles: Path | None = None
 
     def __post_init__(self) -> None:
@@ -125,6 +129,9 @@ class Scenario:
         for attr in ("hold_before_s", "hold_after_s"):
             if not getattr(self, attr) >= 0:
                 raise ScenarioError(f"scenario '{self.name}': field '{attr}' must be non-negative")
+        if self.coupling_lines not in ("body", "patch"):
+            raise ScenarioError(f"scenario '{self.name}': field 'coupling_lines' must be 'body' or 'patch', "
+                                f"got {self.coupling_lines!r}")
         if not 0 < self.peak_flexion_deg < 180:
             raise ScenarioError(f"scenario '{self.name}': field 'peak_flexion_deg' must be in (0, 180)")
 
@@ -223,13 +230,13 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
             if not _is_number(table[key]):
                 raise ScenarioError(f"{where}: field '{key}' must be a number, got {table[key]!r}")
             fields[key] = float(table[key])
-    for key in ("motion_gaps",):
+    for key in ("motion_gaps", "coupling_lines"):
         if key in table and not isinstance(table[key], str):
             raise ScenarioError(f"{where}: field '{key}' must be a string, got {table[key]!r}")
     if "implicit_coupling" in table and not isinstance(table["implicit_coupling"], bool):
         raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, "
                             f"got {table['implicit_coupling']!r}")
-    fields.update({k: table[k] for k in ("motion_gaps", "implicit_coupling") if k in table})
+    fields.update({k: table[k] for k in ("motion_gaps", "implicit_coupling", "coupling_lines") if k in table})
     try:
         return Scenario(name=name, torn=tuple(torn), reverse=reverse, resolution=resolution,
                         motion=_path_field(table, "motion", where, base, "a .trc file path"),

@@ -22,7 +22,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 
 from shoulder_drake.control.plant_step import velocity_prediction
-from shoulder_drake.muscles.coupling import CouplingLines, CouplingModel, attachment_stiffness, coupling_lines
+from shoulder_drake.muscles.coupling import (
+    LINES_PER_BODY,
+    CouplingLines,
+    CouplingModel,
+    _zero_diagonal_basis,
+    attachment_stiffness,
+    coupling_lines,
+    per_body_lines,
+)
 from shoulder_drake.muscles.element_forces import internal_forces
 from shoulder_drake.muscles.membranes import SegmentSpec, build_model, rest_state
 from shoulder_drake.muscles.mesh import loft_segment
@@ -174,6 +182,76 @@ def test_line_force_acts_on_the_velocity_change_only():
     np.testing.assert_allclose(lines.force([[9.0, 0.0, 0.25]], H), [[0.0, 0.0, -2e4 * H * 0.05]])
 
 
+def _random_lines(n: int, bodies=(1, 2, 3), seed: int = 0):
+    """Random lines on rigid bodies: each line's point velocity from its body's random twist."""
+    rng = np.random.default_rng(seed)
+    body = rng.choice(bodies, n)
+    p = rng.normal(size=(n, 3)) * 0.05 + [0.1, -0.2, 0.15]
+    e = rng.normal(size=(n, 3))
+    e /= np.linalg.norm(e, axis=1)[:, None]
+    k = rng.uniform(1e3, 1e5, n)
+    twist = {b: (rng.normal(size=3), rng.normal(size=3)) for b in bodies}
+    v = np.array([twist[b][1] + np.cross(twist[b][0], p[i]) for i, b in enumerate(body)])
+    return CouplingLines(body, p, e, k, v), twist
+
+
+def _spatial(lines: CouplingLines, b: int):
+    """The 6 x 6 stiffness Σ k l lᵀ and known force Σ k l (e·v) of the lines on body b, l = (p × e, e)."""
+    s = lines.body == b
+    l = np.concatenate([np.cross(lines.p_WP[s], lines.e_W[s]), lines.e_W[s]], axis=1)
+    K = np.einsum("n,ni,nj->ij", lines.stiffness[s], l, l)
+    return K, l.T @ (lines.stiffness[s] * np.einsum("nk,nk->n", lines.e_W[s], lines.v_WP[s]))
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 40])
+def test_per_body_lines_are_the_same_spatial_stiffness_and_force_with_at_most_six_per_bone(n):
+    lines, twist = _random_lines(n)
+    fewer = per_body_lines(lines)
+    for b in np.unique(lines.body):
+        m = int(np.sum(lines.body == b))
+        assert np.sum(fewer.body == b) == min(m, LINES_PER_BODY)  # the rank of the bone's stiffness
+        K0, f0 = _spatial(lines, b)
+        K1, f1 = _spatial(fewer, b)
+        np.testing.assert_allclose(K1, K0, rtol=0, atol=1e-12 * np.abs(K0).max())
+        np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-12 * np.abs(f0).max())
+        s = fewer.body == b
+        w, v = twist[b]
+        v_bone = v + np.cross(w, fewer.p_WP[s])  # along e what counts; all of it when K has full rank
+        np.testing.assert_allclose(np.einsum("nk,nk->n", fewer.e_W[s], fewer.v_WP[s]),
+                                   np.einsum("nk,nk->n", fewer.e_W[s], v_bone), atol=1e-12)
+        if m >= LINES_PER_BODY:
+            np.testing.assert_allclose(fewer.v_WP[s], v_bone, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(fewer.e_W, axis=1), 1.0)
+    assert np.all(fewer.stiffness > 0)
+    assert set(fewer.body.tolist()) == set(lines.body.tolist())
+
+
+def test_zero_diagonal_basis_is_orthogonal_and_zeroes_the_diagonal():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 6):
+        C = rng.normal(size=(n, n))
+        C = C + C.T
+        C -= np.trace(C) / n * np.eye(n)
+        Q = _zero_diagonal_basis(C)
+        np.testing.assert_allclose(Q.T @ Q, np.eye(n), atol=1e-14)
+        np.testing.assert_allclose(np.diag(Q.T @ C @ Q), 0.0, atol=1e-13 * np.abs(C).max())
+
+
+def test_per_body_lines_of_the_strip_are_the_patch_lines_coupling():
+    model, x, body = _strip()
+    v = np.zeros_like(x)
+    v[model.attached[body == 2]] = [0.1, -0.2, 0.3]
+    a = np.array([0.6])
+    patch = coupling_lines(model, x, v, a, H, body)
+    fewer = coupling_lines(model, x, v, a, H, body, per_body=True)
+    assert len(fewer) < len(patch)
+    for b in (1, 2):
+        K0, f0 = _spatial(patch, b)
+        K1, f1 = _spatial(fewer, b)
+        np.testing.assert_allclose(K1, K0, atol=1e-12 * np.abs(K0).max())
+        np.testing.assert_allclose(f1, f0, atol=1e-12 * max(np.abs(f0).max(), 1.0))
+
+
 # ------------------------------------------------------------------------------------------- Drake
 
 
@@ -257,6 +335,40 @@ def test_the_controllers_numerics_of_a_line_match_the_plant_step():
     # the line changed the step (the test is not vacuous)
     v_free, _ = velocity_prediction(M, v, H, J_q.T @ f - plant.CalcBiasTerm(pc), np.zeros((6, 0)))
     assert np.abs(v_free - v_pred).max() > 1e-3
+
+
+def test_the_plant_steps_the_same_with_the_per_body_lines():
+    """Twenty lines off the centre of one free body, and the at most six lines of per_body_lines in their
+    place: SAP gives the same step (its constraints are linear in v⁺), with a quarter of the constraints."""
+    f = np.array([-20.0, 40.0, 10.0])
+    diagram, plant, body, coupling = _one_body_plant(f, np.array([0.02, 0.0, -0.01]), n_slots=20)
+    v = np.array([0.5, -1.0, 0.2, 0.3, 0.2, -0.1])
+    rng = np.random.default_rng(7)
+    p_BP = rng.normal(size=(20, 3)) * 0.03
+    e = rng.normal(size=(20, 3))
+    e /= np.linalg.norm(e, axis=1)[:, None]
+    k = rng.uniform(1e4, 1e5, 20)
+    steps = []
+    for per_body in (False, True):
+        context = diagram.CreateDefaultContext()
+        pc = plant.GetMyMutableContextFromRoot(context)
+        plant.SetVelocities(pc, v)
+        X_WB = plant.EvalBodyPoseInWorld(pc, body)
+        V_WB = plant.EvalBodySpatialVelocityInWorld(pc, body)
+        p_WP = X_WB.multiply(p_BP.T).T
+        v_WP = V_WB.translational() + np.cross(V_WB.rotational(), p_WP - X_WB.translation())
+        lines = CouplingLines(np.full(20, int(body.index())), p_WP, e, k, v_WP)
+        if per_body:
+            lines = per_body_lines(lines)
+            assert len(lines) == LINES_PER_BODY
+        lines = CouplingLines(lines.body, lines.p_WP, lines.e_W, lines.stiffness, lines.v_WP,
+                              X_WB.inverse().multiply(lines.p_WP.T).T)
+        coupling.apply(pc, lines)
+        simulator = Simulator(diagram, context)
+        simulator.AdvanceTo(H)
+        steps.append(plant.GetVelocities(pc).copy())
+    np.testing.assert_allclose(steps[1], steps[0], rtol=0, atol=1e-9)
+    assert np.abs(steps[0] - v).max() > 1e-3  # the step is not trivial
 
 
 def test_coupling_refuses_lines_on_bodies_without_enough_slots():

@@ -60,6 +60,8 @@ def test_an_old_field_name_says_its_new_one(tmp_path, line, hint):
     ('[scenario.membranes]\nsolver = "lu"', r"'membranes'.*solver"),
     ('[scenario.membranes]\nbogus = 1', r"membranes field\(s\) bogus unknown"),
     ('[scenario.implant]\ncor_offset_G_m = [0.0, 0.0]', r"implant.cor_offset_G_m.*3 numbers"),
+    ('coupling_lines = "nodes"', r"'coupling_lines' must be 'body' or 'patch'"),
+    ('coupling_lines = 6', r"'coupling_lines' must be a string"),
 ])
 def test_a_bad_setting_names_the_file_scenario_and_field(tmp_path, table, message):
     f = tmp_path / "bad.toml"
