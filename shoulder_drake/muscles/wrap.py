@@ -31,11 +31,14 @@ All functions are vectorised over arrays of (point, surface) pairs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from shoulder_drake.muscles import kernels
 
 #: Penalty stiffness of wrap contact [N/m] (DESIGN §2, the study).
 WRAP_STIFFNESS = 1.0e5
@@ -231,7 +234,10 @@ def depth_normal(points_W: NDArray, surf: NDArray, surfaces: WrapSet, R_WS: NDAr
                  p_WS: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Fast path of :func:`penetration` for validated arrays (the membrane step's hot path).
 
-    Same results as :func:`penetration`; no input checks, computed in (3, P) layout.
+    Same results as :func:`penetration`; no input checks (a surface index out of range is not
+    caught on the compiled path). Compiled (numba, one loop over the pairs) when
+    :data:`~shoulder_drake.muscles.kernels.AVAILABLE`, else numpy; the two paths perform the
+    same floating-point operations in the same order and agree bit for bit.
 
     Args:
         points_W: (P, 3) float points, world [m]; surf: (P,) int surface indices;
@@ -240,6 +246,14 @@ def depth_normal(points_W: NDArray, surf: NDArray, surfaces: WrapSet, R_WS: NDAr
     Returns:
         depth (P,) [m] and normal (P, 3), world.
     """
+    if kernels.AVAILABLE:
+        return _depth_normal_kernel(points_W, surf, surfaces.kind, surfaces.radii, R_WS, p_WS)
+    return _depth_normal_numpy(points_W, surf, surfaces, R_WS, p_WS)
+
+
+def _depth_normal_numpy(points_W: NDArray, surf: NDArray, surfaces: WrapSet, R_WS: NDArray,
+                        p_WS: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`depth_normal` in numpy, (3, P) layout: the reference of the compiled kernel."""
     d = (points_W - p_WS[surf]).T  # (3, P)
     Rg = R_WS[surf].transpose(1, 2, 0)  # (3, 3, P): Rg[j, k] = R[j, k]
     pS = Rg[0] * d[0] + Rg[1] * d[1] + Rg[2] * d[2]  # p_S = R^T d, (3, P)
@@ -256,6 +270,59 @@ def depth_normal(points_W: NDArray, surf: NDArray, surfaces: WrapSet, R_WS: NDAr
     nS = g / gam
     nW = Rg[:, 0] * nS[0] + Rg[:, 1] * nS[1] + Rg[:, 2] * nS[2]  # R n_S, (3, P)
     return depth, nW.T
+
+
+def _depth_normal_loop(points_W, surf, kind, radii, R_WS, p_WS):
+    """:func:`_depth_normal_numpy` pair by pair (compiled): the same operations in the same order
+    (sums left to right, ``max(s, _TINY)`` keeping NaN as ``np.maximum`` does), hence bit-equal.
+    1/r is taken once per surface (the same IEEE result); the pair loop is branch-free."""
+    n_surf = kind.shape[0]
+    inv = np.empty((n_surf, 3))
+    z_max = np.empty(n_surf)  # |z_S| beyond which depth = -inf: a cylinder's half-length, else inf
+    for j in range(n_surf):
+        cyl = kind[j] == CYLINDER
+        inv[j, 0] = 1.0 / radii[j, 0]
+        inv[j, 1] = 1.0 / radii[j, 1]
+        inv[j, 2] = 0.0 if cyl else 1.0 / radii[j, 2]
+        z_max[j] = radii[j, 2] if cyl else np.inf
+    n_pairs = surf.shape[0]
+    depth = np.empty(n_pairs)
+    normal = np.empty((n_pairs, 3))
+    for i in range(n_pairs):
+        j = surf[i]
+        d0 = points_W[i, 0] - p_WS[j, 0]
+        d1 = points_W[i, 1] - p_WS[j, 1]
+        d2 = points_W[i, 2] - p_WS[j, 2]
+        p0 = R_WS[j, 0, 0] * d0 + R_WS[j, 1, 0] * d1 + R_WS[j, 2, 0] * d2  # p_S = R^T d
+        p1 = R_WS[j, 0, 1] * d0 + R_WS[j, 1, 1] * d1 + R_WS[j, 2, 1] * d2
+        p2 = R_WS[j, 0, 2] * d0 + R_WS[j, 1, 2] * d1 + R_WS[j, 2, 2] * d2
+        i0 = inv[j, 0]
+        i1 = inv[j, 1]
+        i2 = inv[j, 2]
+        q0 = p0 * i0
+        q1 = p1 * i1
+        q2 = p2 * i2
+        s = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        s_safe = s if not s < _TINY else _TINY  # np.maximum(s, _TINY), NaN kept
+        g0 = q0 * i0 / s_safe
+        g1 = q1 * i1 / s_safe
+        g2 = q2 * i2 / s_safe
+        gam = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        gam = gam if not gam < _TINY else _TINY
+        dep = (1.0 - s) / gam
+        depth[i] = -np.inf if abs(p2) > z_max[j] else dep
+        n0 = g0 / gam
+        n1 = g1 / gam
+        n2 = g2 / gam
+        normal[i, 0] = R_WS[j, 0, 0] * n0 + R_WS[j, 0, 1] * n1 + R_WS[j, 0, 2] * n2  # n_W = R n_S
+        normal[i, 1] = R_WS[j, 1, 0] * n0 + R_WS[j, 1, 1] * n1 + R_WS[j, 1, 2] * n2
+        normal[i, 2] = R_WS[j, 2, 0] * n0 + R_WS[j, 2, 1] * n1 + R_WS[j, 2, 2] * n2
+    return depth, normal
+
+
+# error_model="numpy": IEEE division (inf/NaN, as numpy) instead of ZeroDivisionError.
+_depth_normal_kernel = (kernels.numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")(
+    _depth_normal_loop) if kernels.numba is not None else _depth_normal_loop)
 
 
 def project_outside(points_W: ArrayLike, surf: ArrayLike, surfaces: WrapSet, R_WS: ArrayLike,

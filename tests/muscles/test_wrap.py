@@ -151,3 +151,99 @@ def test_fast_path_matches_penetration():
     fin = np.isfinite(d_ref)
     np.testing.assert_allclose(d[fin], d_ref[fin], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(n, n_ref, rtol=1e-12, atol=1e-14)
+
+
+def _random_pairs(seed, n_per=200):
+    """Random spheres, ellipsoids and cylinders in random poses, and points against them: inside,
+    near the surface, outside, beyond cylinder ends, on a cylinder's axis, exactly at a surface's
+    origin, and a few non-finite ones."""
+    rng = np.random.default_rng(seed)
+    surfaces = WrapSet.from_surfaces(
+        [WrapSurface("sphere", (rng.uniform(0.005, 0.05),)) for _ in range(2)]
+        + [WrapSurface("ellipsoid", tuple(rng.uniform(0.005, 0.05, 3))) for _ in range(3)]
+        + [WrapSurface("cylinder", tuple(rng.uniform(0.005, 0.05, 2))) for _ in range(3)])
+    S = len(surfaces)
+    R = Rotation.random(S, random_state=seed).as_matrix()
+    p = rng.normal(scale=0.1, size=(S, 3))
+    surf = rng.integers(0, S, S * n_per)
+    dirs = rng.normal(size=(len(surf), 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    # radial scale from deep inside to well outside; cylinders: |z_S| up to twice the half-length
+    loc = dirs * surfaces.radii[surf] * rng.uniform(0.0, 2.0, size=(len(surf), 1))
+    cyl = surfaces.kind[surf] == 1
+    loc[cyl, 2] = surfaces.radii[surf[cyl], 2] * rng.uniform(-2.0, 2.0, cyl.sum())
+    loc[::11] *= 1.0 + 1e-12  # some next to the surface
+    loc[cyl & (np.arange(len(surf)) % 5 == 0), :2] = 0.0  # on a cylinder's axis
+    pts = np.einsum("pij,pj->pi", R[surf], loc) + p[surf]
+    pts[::13] = p[surf[::13]]  # exactly at the surface's origin: s = 0
+    pts[7] = np.nan
+    pts[8, 1] = np.inf
+    return pts, surf, surfaces, R, p
+
+
+def _assert_bit_equal(a, b):
+    assert a.shape == b.shape and a.dtype == b.dtype
+    nan = np.isnan(a)
+    np.testing.assert_array_equal(nan, np.isnan(b))
+    # bits, not values: signed zeros must match too
+    np.testing.assert_array_equal(a[~nan].view(np.uint64), b[~nan].view(np.uint64))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_depth_normal_is_bit_identical_to_numpy(seed, monkeypatch):
+    from shoulder_drake.muscles import kernels, wrap
+    pts, surf, surfaces, R, p = _random_pairs(seed)
+    with np.errstate(invalid="ignore"):  # the NaN / inf points
+        d_np, n_np = wrap._depth_normal_numpy(pts, surf, surfaces, R, p)
+    # the cases asked for are present
+    assert np.any(d_np > 0) and np.any(d_np < 0) and np.any(d_np == -np.inf)
+    assert np.any(d_np == 1.0 / 1e-12) and np.any(np.isnan(d_np))  # origin: zero gradient
+    d_c, n_c = wrap._depth_normal_kernel(pts, surf, surfaces.kind, surfaces.radii, R, p)
+    _assert_bit_equal(d_c, d_np)
+    _assert_bit_equal(n_c, n_np)
+    # depth_normal dispatches on kernels.AVAILABLE; either way the same bits
+    for available in (True, False):
+        monkeypatch.setattr(kernels, "AVAILABLE", available)
+        with np.errstate(invalid="ignore"):
+            d, n = wrap.depth_normal(pts, surf, surfaces, R, p)
+        _assert_bit_equal(d, d_np)
+        _assert_bit_equal(n, n_np)
+    # no pairs
+    d0, n0 = wrap._depth_normal_kernel(pts[:0], surf[:0], surfaces.kind, surfaces.radii, R, p)
+    assert d0.shape == (0,) and n0.shape == (0, 3)
+
+
+def test_membrane_steps_with_compiled_and_numpy_depth_normal_are_bit_identical(monkeypatch):
+    from shoulder_drake.muscles import wrap
+    from shoulder_drake.muscles.integrator import step
+    from shoulder_drake.muscles.membranes import SegmentSpec, build_model, rest_state
+    from shoulder_drake.muscles.mesh import loft_segment
+    surf = WrapSet.from_surfaces([WrapSurface("ellipsoid", (0.05, 0.035, 0.04), "egg"),
+                                  WrapSurface("cylinder", (0.03, 0.05), "drum")])
+    R = np.stack([Rotation.from_rotvec([0.2, 0.1, 0.3]).as_matrix(),
+                  Rotation.from_rotvec([0.0, 0.3, 0.0]).as_matrix()])
+    p = np.array([[0.01, 0.0, 0.0], [0.0, 0.2, 0.0]])
+    specs = []
+    for k, (y0, sid) in enumerate([(0.03, 0), (0.22, 1)]):
+        mesh = loft_segment([[-0.1, y0, -0.01], [-0.1, y0 - 0.005, 0.01]],
+                            [[0.09, y0, -0.008], [0.1, y0 + 0.004, 0.012]], 4, 16,
+                            surfaces=surf, surface_ids=[sid], R_WS=R, p_WS=p)
+        specs.append(SegmentSpec(f"seg{k}", mesh, thickness=0.004, wrap_surfaces=(sid,)))
+    model = build_model(specs, surf)
+    a = np.array([1.0, 0.6])
+
+    def run():
+        st = rest_state(model)
+        xa = st.x[model.attached]
+        for _ in range(40):
+            st = step(model, st, xa, np.zeros_like(xa), R, p, a, h=1e-3)
+        return st
+
+    compiled = run()
+    monkeypatch.setattr(wrap, "_depth_normal_kernel",
+                        lambda x, s, kind, radii, R_WS, p_WS: wrap._depth_normal_numpy(x, s, surf, R_WS, p_WS))
+    reference = run()
+    depth, _ = wrap._depth_normal_numpy(compiled.x[model.pair_node], model.pair_surface, surf, R, p)
+    assert np.any(depth > 0)  # in contact
+    _assert_bit_equal(compiled.x, reference.x)
+    _assert_bit_equal(compiled.v, reference.v)
