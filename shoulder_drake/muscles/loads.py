@@ -13,12 +13,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from shoulder_drake.muscles.basis import cross3, wrap_reactions_per_activation
 from shoulder_drake.muscles.element_forces import assemble_forces, evaluate
-from shoulder_drake.muscles.elements import fibre_stretch, line_stretch, subset_elements
+from shoulder_drake.muscles.elements import MembraneElements, fibre_stretch, line_stretch, subset_elements
 from shoulder_drake.muscles.integrator import axial_matvec, check_inputs, normal_speed_from_surface
+from shoulder_drake.muscles.materials import FibreLaw
 from shoulder_drake.muscles.membranes import MembraneModel, MembraneState
 from shoulder_drake.muscles.wrap import depth_normal
 
@@ -98,7 +100,172 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
 
     Returns:
         :class:`MembraneLoads`.
+
+    Called once per simulated step, so it does only the work its outputs need: the fibre stretch of all
+    elements once (for the lines' mean stretch and the contact nodes' active forces), the laws on the
+    elements at the attachments, and the active fibre law on the elements touching a contact node. It
+    gives the same arrays as the plain computation (:func:`_membrane_loads_reference`, kept for the tests).
     """
+    R, p, activation = check_inputs(model, state, R_WS, p_WS, activation)
+    static = _static(model)
+    x, v = state.x, state.v
+    el = model._att_elements  # exact for the attached nodes' forces, ~2/n_along of the work
+    m, lam_f, lam_line = _fibre_stretches(model.elements, x)
+    lam_bar = None if lam_line is None else lam_line.take(model._att_index)  # the active law needs whole lines
+    ev = evaluate(el, x, activation, stiffness=None, energy=False, line_stretch_=lam_bar)
+    A = model.attached
+    f_pas = assemble_forces(el, ev.force_passive).take(A, axis=0)
+    f_act = assemble_forces(el, ev.force_active).take(A, axis=0)
+    # Damping reactions on attached nodes: -beta K_ax v (element-internal) and carrier reactions.
+    damp = np.zeros((len(A), 3))
+    if model.beta > 0:
+        damp -= model.beta * _axial_matvec(static, el, ev, v).take(A, axis=0)
+    if model.alpha > 0 and len(model.interior):
+        rel = static.interior_mass * (v.take(model.interior, axis=0) - model.carrier @ v.take(A, axis=0))
+        damp += model.alpha * (static.carrier_T @ rel)
+    S = len(model.surfaces)
+    if len(model.pair_node):
+        depth, nrm = depth_normal(x.take(model.pair_node, axis=0), model.pair_surface, model.surfaces, R, p)
+        finite = np.isfinite(nrm)
+        pairs = np.flatnonzero((depth > 0) & finite[:, 0] & finite[:, 1] & finite[:, 2])
+        k = model.pair_k.take(pairs)
+        normal = nrm.take(pairs, axis=0)
+        fn = k * depth.take(pairs)
+        if model.contact_dissipation_time > 0 and len(pairs):
+            vn_rel = normal_speed_from_surface(model, pairs, normal, x, v, p, w_WS, v_WSo)
+            fn = np.maximum(fn - k * model.contact_dissipation_time * vn_rel, 0.0)
+        cf = -fn[:, None] * normal  # reaction on the surface
+    else:
+        pairs = np.zeros(0, dtype=np.int64)
+        normal = cf = np.zeros((0, 3))
+    cn = model.pair_node.take(pairs)
+    cs = model.pair_surface.take(pairs)
+    cp = x.take(cn, axis=0)
+    active_normal = -np.einsum("ci,ci->c", normal, _contact_active_force(model, static, m, lam_f, lam_line, cn))
+    # per-surface sums, contact by contact in order (as np.add.at adds them)
+    sdof = (3 * cs[:, None] + np.arange(3)).ravel()
+    sf = np.bincount(sdof, weights=cf.ravel(), minlength=3 * S).reshape(S, 3).astype(float, copy=False)
+    sm = np.bincount(sdof, weights=cross3(cp, cf).ravel(), minlength=3 * S).reshape(S, 3).astype(float, copy=False)
+    return MembraneLoads(
+        attached_nodes=A, attached_segment=model.attached_segment, attached_end=model.attached_end,
+        attached_point=x.take(A, axis=0), attached_passive=f_pas, attached_active=f_act,
+        attached_damping=damp, contact_node=cn, contact_surface=cs, contact_pair=pairs, contact_point=cp,
+        contact_force=cf, contact_normal=normal, contact_active_normal=active_normal,
+        surface_force=sf, surface_moment=sm, line_stretch=lam_line)
+
+
+@dataclass
+class _Static:
+    """What :func:`membrane_loads` reuses from call to call on one model (``model.__dict__["_loads_static"]``)."""
+
+    elements: MembraneElements  # the elements it was made for
+    active_volume: NDArray[np.float64]  # (E,) the volume the active fibre law acts on (V_line w_e, else V0)
+    interior_mass: NDArray[np.float64]  # (Ni, 1) the interior nodes' masses
+    carrier_T: sp.csr_matrix  # (Na, Ni) model.carrier transposed (the same sums, in the same order)
+    att_dof: NDArray[np.int64]  # (9 E_att,) node dof of each [element, node, xyz] of model._att_elements
+    touching: _Touching | None = None  # the elements of the last call's contact forces
+
+
+def _static(model: MembraneModel) -> _Static:
+    cached = model.__dict__.get("_loads_static")
+    if cached is None or cached.elements is not model.elements:
+        el = model.elements
+        tris = model._att_elements.tris
+        cached = _Static(elements=el, active_volume=el.volume if el.line is None else el.active_volume,
+                         interior_mass=model.mass[model.interior][:, None], carrier_T=sp.csr_matrix(model.carrier.T),
+                         att_dof=(3 * tris[:, :, None] + np.arange(3)).ravel())
+        model.__dict__["_loads_static"] = cached
+    return cached
+
+
+def _axial_matvec(static: _Static, el: MembraneElements, ev, y: NDArray) -> NDArray:
+    """:func:`~shoulder_drake.muscles.integrator.axial_matvec` over ``model._att_elements`` (the same
+    operations in the same order), with its scatter indices computed once."""
+    yT = y.take(el.tris, axis=0).reshape(-1, 9).T  # (9, E)
+    s = ev.axial * (ev.axial_dir * yT).sum(axis=0)
+    f = (ev.axial_dir * s).T.reshape(-1, 3, 3)
+    return np.bincount(static.att_dof, weights=f.ravel(), minlength=3 * el.n_nodes).reshape(-1, 3)
+
+
+def _fibre_stretches(el: MembraneElements, x: NDArray) -> tuple[NDArray, NDArray, NDArray | None]:
+    """F a0 (3, E), the fibre stretch |F a0| (E,) and the lines' mean stretch (E,) (None without lines) of
+    every element: :func:`~shoulder_drake.muscles.elements.fibre_stretch` and
+    :func:`~shoulder_drake.muscles.elements.line_stretch` in one pass, in ``evaluate``'s layout and arithmetic."""
+    X = np.take(x.T, el._tris_T, axis=1)  # X[k, i, e]
+    cT = el._coef_T
+    m = X[:, 0] * cT[0] + X[:, 1] * cT[1] + X[:, 2] * cT[2]
+    lam = np.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    if el.line is None:
+        return m, lam, None
+    mean = np.bincount(el.line, weights=el.line_weight * lam, minlength=el.n_lines)
+    return m, lam, mean.take(el.line)
+
+
+def _contact_active_force(model: MembraneModel, static: _Static, m: NDArray, lam_f: NDArray,
+                          lam_line: NDArray | None, nodes: NDArray) -> NDArray:
+    """(len(nodes), 3) elastic force per unit activation of its segment on each of ``nodes`` [N]: the active
+    fibre law of the elements touching them, -V_a W_a'(lambda_a) c_i u (``evaluate``'s ``force_active``, the
+    same operations; lambda_a the line's mean stretch ``lam_line``, else the element's ``lam_f``; u = m / lam_f),
+    from ``m`` and ``lam_f`` of :func:`_fibre_stretches`.
+
+    The law is evaluated on a kept set of elements (:func:`_touching_elements`) that holds every element
+    touching ``nodes``; the others add only to other nodes, and each node's sum has the same terms in the same
+    order as over the touching elements alone, so the result is the same to the last bit."""
+    if len(nodes) == 0:
+        return np.zeros((0, 3))
+    t = _touching_elements(model, static, nodes)
+    lam_a = (lam_f if lam_line is None else lam_line).take(t.index)
+    dw = t.law.active(lam_a, with_energy=False).dw
+    u = m.take(t.index, axis=1) / np.maximum(lam_f.take(t.index), 1e-12)
+    cu = t.coef * u[None, :, :]  # c_i u_k, [i, k, e]
+    f = np.zeros(cu.shape)
+    f -= (t.volume * dw) * cu
+    g = np.bincount(t.dof, weights=f.ravel(), minlength=3 * model.n_nodes).reshape(-1, 3)
+    return g.take(nodes, axis=0)
+
+
+@dataclass(frozen=True)
+class _Touching:
+    """A set of elements for :func:`_contact_active_force`, and what the active law needs of them."""
+
+    nodes: NDArray[np.bool_]  # (N,) the nodes all of whose elements are in the set
+    n_nodes: int  # how many
+    index: NDArray[np.int64]  # (n,) the elements touching those nodes, ascending
+    law: FibreLaw  # the fibre law of these elements
+    volume: NDArray[np.float64]  # (n,) their active volume
+    coef: NDArray[np.float64]  # (3, 1, n) their c_i
+    dof: NDArray[np.int64]  # (9 n,) node dof of each [node, xyz, element], as assemble_forces sums them
+
+
+def _touching_elements(model: MembraneModel, static: _Static, nodes: NDArray) -> _Touching:
+    """A set of elements that holds all those touching ``nodes``: the last call's while it does and is not
+    much larger (the contact set changes little from one step to the next, and slicing the law and the
+    geometry costs as much as evaluating it); otherwise the elements touching the last set's nodes and
+    ``nodes`` together, while those nodes are at most about twice ``nodes``, else those touching ``nodes``."""
+    kept = static.touching
+    limit = 2 * len(nodes) + 32  # nodes in a set, so that it costs at most about twice the minimal one
+    if kept is not None and kept.n_nodes <= limit and kept.nodes.take(nodes).all():
+        return kept
+    el = model.elements
+    near = np.zeros(model.n_nodes, dtype=bool)
+    near[nodes] = True
+    if kept is not None:
+        union = near | kept.nodes
+        if np.count_nonzero(union) <= limit:
+            near = union
+    T = el._tris_T
+    index = np.flatnonzero(near.take(T[0]) | near.take(T[1]) | near.take(T[2]))
+    kept = _Touching(nodes=near, n_nodes=int(np.count_nonzero(near)), index=index, law=el.fibre_law.take(index),
+                     volume=static.active_volume.take(index), coef=el._coef_T.take(index, axis=1)[:, None, :],
+                     dof=(3 * T.take(index, axis=1)[:, None, :] + np.arange(3)[None, :, None]).ravel())
+    static.touching = kept
+    return kept
+
+
+def _membrane_loads_reference(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,
+                              activation: ArrayLike | None = None, w_WS: ArrayLike | None = None,
+                              v_WSo: ArrayLike | None = None) -> MembraneLoads:
+    """:func:`membrane_loads` the plain way (the implementation it replaced), for the tests that compare them."""
     R, p, activation = check_inputs(model, state, R_WS, p_WS, activation)
     el = model._att_elements  # exact for the attached nodes' forces, ~2/n_along of the work
     lam_line = line_stretch(model.elements, state.x) if model.elements.line is not None else None
@@ -131,7 +298,7 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
     cs = model.pair_surface[on]
     cp = state.x[cn]
     normal = nrm[on] if len(model.pair_node) else np.zeros((0, 3))
-    active_normal = -np.einsum("ci,ci->c", normal, _active_node_force(model, state.x, cn, lam_line))
+    active_normal = -np.einsum("ci,ci->c", normal, _active_node_force_reference(model, state.x, cn, lam_line))
     sf = np.zeros((S, 3))
     sm = np.zeros((S, 3))
     np.add.at(sf, cs, cf)
@@ -144,7 +311,7 @@ def membrane_loads(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, 
         surface_force=sf, surface_moment=sm, line_stretch=lam_line)
 
 
-def _active_node_force(model: MembraneModel, x: NDArray, nodes: NDArray, lam_line: NDArray | None) -> NDArray:
+def _active_node_force_reference(model: MembraneModel, x: NDArray, nodes: NDArray, lam_line: NDArray | None) -> NDArray:
     """(len(nodes), 3) elastic force per unit activation of its segment on each of ``nodes`` [N]: the fibre
     law over the elements touching them only (with their lines' mean stretch ``lam_line``, (E,))."""
     if len(nodes) == 0:
