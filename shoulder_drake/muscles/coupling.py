@@ -243,13 +243,17 @@ class CouplingModel:
                 first, group = _halves(group, len(first), pts, Kb)
                 pts, vel, Kb = _lump(group, len(first), pts, vel, Kb)
                 b = b[first]
+            if self.per_body:  # the blocks' positive parts, as the lines below would carry them
+                parts.append((b, pts, vel, _positive_part(Kb, h, self.min_line_mass)))
+                continue
             block, e, k = _eigen_lines(Kb, h, self.min_line_mass)
             parts.append((b[block], pts[block], e, k, vel[block]))
         if not parts:
             return CouplingLines.empty()
+        if self.per_body:
+            return _per_body(*(np.concatenate(z) for z in zip(*parts)))
         b, p, e, k, vp = (np.concatenate(z) for z in zip(*parts))
-        lines = CouplingLines(b, p.reshape(-1, 3), e.reshape(-1, 3), k, vp.reshape(-1, 3))
-        return per_body_lines(lines) if self.per_body else lines
+        return CouplingLines(b, p.reshape(-1, 3), e.reshape(-1, 3), k, vp.reshape(-1, 3))
 
 
 #: Most lines a bone needs with :func:`per_body_lines`: the rank of a 6 x 6 spatial stiffness.
@@ -280,20 +284,43 @@ def per_body_lines(lines: CouplingLines, rel_floor: float = 1e-12) -> CouplingLi
     """
     if not len(lines):
         return lines
-    bodies, inv = np.unique(lines.body, return_inverse=True)
+    k, e = lines.stiffness, lines.e_W
+    return _per_body(lines.body, lines.p_WP, lines.v_WP, k[:, None, None] * e[:, :, None] * e[:, None, :], rel_floor)
+
+
+def _per_body(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor: float = 1e-12) -> CouplingLines:
+    """:func:`per_body_lines` of translational stiffness blocks: the PSD (G, 3, 3) blocks ``K`` at points ``p``
+    (G, 3) of bones ``body``, whose points move at ``v`` (G, 3), as at most six lines per bone."""
+    w = np.trace(K, axis1=1, axis2=2)
+    use = w > 0.0
+    if not use.all():
+        body, p, v, K, w = body[use], p[use], v[use], K[use], w[use]
+    if not len(body):
+        return CouplingLines.empty()
+    bodies, inv = np.unique(body, return_inverse=True)
     inv = inv.ravel()
-    B, k, e = len(bodies), lines.stiffness, lines.e_W
-    ksum = np.bincount(inv, k, minlength=B)
-    c = np.stack([np.bincount(inv, k * lines.p_WP[:, i], minlength=B) for i in range(3)], axis=1) / ksum[:, None]
-    r = lines.p_WP - c[inv]
-    L = np.maximum(np.sqrt(np.bincount(inv, k * (r * r).sum(axis=1), minlength=B) / ksum), 1e-6)
-    lw = np.concatenate([cross3(r, e) / L[inv, None], e], axis=1)  # (n, 6): unit wrenches (moment / L, force)
-    pairs = k[:, None, None] * lw[:, :, None] * lw[:, None, :]
-    K = np.bincount((36 * inv[:, None] + np.arange(36)).ravel(), pairs.ravel(), minlength=36 * B).reshape(B, 6, 6)
-    kv = k * np.einsum("nk,nk->n", e, lines.v_WP)
-    bias = np.bincount((6 * inv[:, None] + np.arange(6)).ravel(), (kv[:, None] * lw).ravel(),
-                       minlength=6 * B).reshape(B, 6)
-    lam_all, V_all = np.linalg.eigh(K)
+    B = len(bodies)
+    wsum = np.bincount(inv, w, minlength=B)
+    c = np.stack([np.bincount(inv, w * p[:, i], minlength=B) for i in range(3)], axis=1) / wsum[:, None]
+    r = p - c[inv]
+    L = np.maximum(np.sqrt(np.bincount(inv, w * (r * r).sum(axis=1), minlength=B) / wsum), 1e-6)
+    # each block as a 6 x 6 spatial stiffness about its bone's C in scaled wrench coordinates (moment / L, force):
+    # T K Tᵀ with T = [[r/L]×; I], and its known force T K v
+    rs = r / L[inv, None]
+    S = np.zeros((len(r), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -rs[:, 2], rs[:, 1], -rs[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = rs[:, 2], -rs[:, 1], rs[:, 0]
+    SK = S @ K
+    K6 = np.empty((len(r), 6, 6))
+    K6[:, :3, :3] = SK @ S.transpose(0, 2, 1)
+    K6[:, :3, 3:] = SK
+    K6[:, 3:, :3] = SK.transpose(0, 2, 1)
+    K6[:, 3:, 3:] = K
+    Kv = np.einsum("gij,gj->gi", K, v)
+    f6 = np.concatenate([np.einsum("gij,gj->gi", S, Kv), Kv], axis=1)
+    K_all = np.bincount((36 * inv[:, None] + np.arange(36)).ravel(), K6.reshape(-1), minlength=36 * B).reshape(B, 6, 6)
+    bias = np.bincount((6 * inv[:, None] + np.arange(6)).ravel(), f6.reshape(-1), minlength=6 * B).reshape(B, 6)
+    lam_all, V_all = np.linalg.eigh(K_all)
     parts = []
     for j, b in enumerate(bodies):
         keep = lam_all[j] > rel_floor * max(lam_all[j, -1], 0.0)
@@ -318,6 +345,14 @@ def per_body_lines(lines: CouplingLines, rel_floor: float = 1e-12) -> CouplingLi
         return CouplingLines.empty()
     body, p, e, k, v = (np.concatenate(z) for z in zip(*parts))
     return CouplingLines(body, p, e, k, v)
+
+
+def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
+    """(n, 3, 3) the part of each symmetric block that :func:`_eigen_lines` turns into lines: its
+    eigen-directions with h² k above ``min_line_mass``."""
+    w, V = np.linalg.eigh(K)
+    w = np.where(w * h * h > min_line_mass, w, 0.0)
+    return (V * w[:, None, :]) @ V.transpose(0, 2, 1)
 
 
 def _zero_diagonal_basis(C: NDArray) -> NDArray:
