@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shoulder_drake.muscles import kernels
 from shoulder_drake.muscles.basis import cross3
 from shoulder_drake.muscles.element_forces import evaluate
 from shoulder_drake.muscles.elements import line_stretch
@@ -345,6 +346,60 @@ def _per_body(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor: floa
         return CouplingLines.empty()
     body, p, e, k, v = (np.concatenate(z) for z in zip(*parts))
     return CouplingLines(body, p, e, k, v)
+
+
+def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
+    """(n, 3, 3) the part of each symmetric block that :func:`_eigen_lines` turns into lines: its
+    eigen-directions with h² k above ``min_line_mass``."""
+    w, V = np.linalg.eigh(K)
+    w = np.where(w * h * h > min_line_mass, w, 0.0)
+    return (V * w[:, None, :]) @ V.transpose(0, 2, 1)
+
+
+def _zero_diagonal_basis_loop(C: NDArray) -> NDArray:
+    """An orthogonal Q with Qᵀ C Q of zero diagonal, for a symmetric C of (near) zero trace: plane rotations,
+    each zeroing one diagonal entry against one of the other sign (the last entry is then the trace).
+    Compiled (numba) where available: C is at most 6 x 6, where numpy's per-call overhead is the whole cost."""
+    n = C.shape[0]
+    A = C.copy()
+    Q = np.eye(n)
+    done = np.zeros(n, dtype=np.bool_)
+    scale = 0.0
+    for r in range(n):
+        for c in range(n):
+            scale = max(scale, abs(C[r, c]))
+    for _ in range(n - 1):
+        i = j = -1
+        for t in range(n):
+            if not done[t]:
+                if i < 0 or A[t, t] > A[i, i]:
+                    i = t
+                if j < 0 or A[t, t] < A[j, j]:
+                    j = t
+        a, dd, bb = A[i, i], A[j, j], A[i, j]
+        if a <= 1e-15 * scale or dd >= -1e-15 * scale:
+            break  # what is left is zero (to rounding)
+        # new A_ii = a cos² + 2 bb cos sin + dd sin² = 0: t = tan θ solves a + 2 bb t + dd t² = 0 (a dd < 0)
+        disc = math.sqrt(bb * bb - a * dd)
+        t1, t2 = (-bb + disc) / dd, (-bb - disc) / dd
+        tt = t1 if abs(t1) <= abs(t2) else t2
+        co = 1.0 / math.sqrt(1.0 + tt * tt)
+        si = tt * co
+        # basis vector i -> co e_i + si e_j, j -> -si e_i + co e_j: the columns of A and Q, then A's rows
+        for r in range(n):
+            ci, cj = A[r, i], A[r, j]
+            A[r, i], A[r, j] = co * ci + si * cj, co * cj - si * ci
+            ci, cj = Q[r, i], Q[r, j]
+            Q[r, i], Q[r, j] = co * ci + si * cj, co * cj - si * ci
+        for c in range(n):
+            ri, rj = A[i, c], A[j, c]
+            A[i, c], A[j, c] = co * ri + si * rj, co * rj - si * ri
+        done[i] = True
+    return Q
+
+
+_zero_diagonal_basis = (kernels.numba.njit(cache=True)(_zero_diagonal_basis_loop) if kernels.numba is not None
+                        else _zero_diagonal_basis_loop)
 
 
 def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
