@@ -8,8 +8,9 @@ peak memory per worker.
 The numbers come from the study's own records: ``summary.json`` (wall time per scenario and in all,
 simulated time, peak RSS of the worker) and each ``timeseries.csv`` (the QP solve time of every logged
 sample, column ``qp_solve_time_ms``). Time per step = scenario wall time / (simulated time / plant step);
-it includes building the scenario's diagram and settling its membranes under the controller's activations,
-not the set-up its scenario group shares (meshing, the motion's IK, the passive membranes at the first
+it includes building the scenario's diagram and settling its membranes under the controller's activations
+(listed apart too: ``build_s``, ``settle_s``, ``simulate_s``, ``write_s``, and ``sim_ms_per_step`` of the
+simulation alone), not the set-up its scenario group shares (meshing, the motion's IK, the passive membranes at the first
 posture: :mod:`shoulder_drake.study.preparation`), which is listed apart (``setup_s``, once per group).
 """
 
@@ -42,6 +43,10 @@ def report(study: Path) -> str:
             "setup_s": s.get("preparation_wall_time_s", float("nan")),
             "real_time_factor": s.get("real_time_factor", float("nan")),
             "ms_per_step": 1e3 * s["wall_time_s"] / steps if steps else float("nan"),
+            # the scenario's own parts (runner.run_scenario): diagram, settle under control, simulation, writing
+            **{f"{k}": v for k, v in s.get("phase_wall_s", {}).items()},
+            "sim_ms_per_step": (1e3 * s["phase_wall_s"]["simulate_s"] / steps
+                                if steps and "phase_wall_s" in s else float("nan")),
             "qp_median_ms": float(np.median(qp)) if len(qp) else float("nan"),
             "qp_p95_ms": float(np.percentile(qp, 95)) if len(qp) else float("nan"),
             "peak_rss_mib": s.get("peak_rss_mib", float("nan")),

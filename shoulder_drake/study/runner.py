@@ -133,7 +133,7 @@ def _check(sd, context) -> None:
 
 
 def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, end_time: float | None = None,
-                      stop_when_tracking_lost: bool = True):
+                      stop_when_tracking_lost: bool = True, phases: dict | None = None):
     """Simulate a built :class:`~shoulder_drake.study.diagram.ScenarioDiagram`.
 
     Args:
@@ -141,11 +141,15 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
         progress: called with the simulated time at every check.
         end_time: s (default: the motion's end).
         stop_when_tracking_lost: stop when EM or EL is :data:`TRACKING_LOST` from its target.
+        phases: if given, receives the wall times (s) of the two parts: ``settle_s`` (the initial context: the
+            membranes settled under the holding activations) and ``simulate_s``.
 
     Returns:
         (context, error message or None, simulated time, why it stopped early or None).
     """
+    start = time.perf_counter()
     context = sd.create_initial_context()
+    settled = time.perf_counter()
     simulator = sd.create_simulator(context)
     simulator.Initialize()
     end = sd.end_time if end_time is None else end_time
@@ -181,6 +185,8 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
         error = f"{type(err).__name__}: {err}"
     except SystemExit as err:  # a Drake assertion (DRAKE_THROW_UNLESS / DRAKE_DEMAND) on non-finite numbers
         error = f"Drake assertion: {err}"
+    if phases is not None:
+        phases.update(settle_s=settled - start, simulate_s=time.perf_counter() - settled)
     return context, error, context.get_time(), stopped
 
 
@@ -207,7 +213,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
     except Exception as err:  # bad input: no log, a clear error
         return ScenarioResult(scenario.name, STATUS_FAILED, time.perf_counter() - start, 0.0,
                               f"{type(err).__name__}: {err}")
-    context, error, simulated, stopped = simulate_scenario(sd, progress=progress)
+    built = time.perf_counter()
+    phases = {"build_s": built - start}
+    context, error, simulated, stopped = simulate_scenario(sd, progress=progress, phases=phases)
     failed = error is not None
     table = _timeseries(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
     path = write_timeseries(table, folder / "timeseries.csv", allow_nan=failed)
@@ -226,6 +234,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
     wall = time.perf_counter() - start
     info["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
     info["peak_rss_mib"] = _peak_rss_mib()
+    info["phase_wall_s"] = {**phases, "write_s": wall - sum(phases.values())}
     return ScenarioResult(scenario.name, STATUS_FAILED if failed else STATUS_OK, wall, simulated, error, path, info)
 
 

@@ -69,6 +69,9 @@ def test_cli_study_writes_every_file(tiny_study):
         assert entry["status"] == "ok", (name, entry.get("error"))
         assert entry["wall_time_s"] > 0 and entry["settings"]["resolution"] in ("test", [3, 5])
         assert entry["preparation_wall_time_s"] > 0
+        phases = entry["phase_wall_s"]  # where the scenario's wall time went (benchmarks/bench_study.py)
+        assert set(phases) == {"build_s", "settle_s", "simulate_s", "write_s"} and min(phases.values()) >= 0
+        assert sum(phases.values()) == pytest.approx(entry["wall_time_s"], rel=1e-6)
         # a 30 deg target cannot show the model's ROM: said in the summary and in the progress line
         assert entry["target_peak_deg"] == pytest.approx(30.0, abs=1.0) and entry["rom_bounded_by_target"]
     assert all("bounded by the target" in ln for ln in lines)
