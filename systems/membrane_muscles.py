@@ -252,22 +252,26 @@ class MembraneMuscles(LeafSystem):
         loads, origin = now.loads, now.p_WBo
         B, S = len(self._bodies), len(self._names)
         r_att = loads.attached_point - origin[self._att_col]
-        passive = np.zeros((B, 6))
-        np.add.at(passive, self._att_col,
-                  point_force_to_spatial(r_att, loads.attached_passive + loads.attached_damping))
-        active = np.zeros((S, B, 6))
-        np.add.at(active, (loads.attached_segment, self._att_col), point_force_to_spatial(r_att, loads.attached_active))
+        # sums per (segment,) body as bincounts: in index order from zero, as np.add.at adds (bit for bit)
+        rows = [self._att_col]
+        f_passive = [point_force_to_spatial(r_att, loads.attached_passive + loads.attached_damping)]
+        cells = [loads.attached_segment * B + self._att_col]
+        f_active = [point_force_to_spatial(r_att, loads.attached_active)]
         if len(loads.contact_force):
             cols = self._surf_col[loads.contact_surface]
             r_c = loads.contact_point - origin[cols]
+            rows.append(cols)
             if self._wrap_follows_activation:
                 # each contact's reaction follows its node's elastic force per unit activation: unchanged at
                 # the activations the membranes were stepped with
                 seg, f_pas, f_act = wrap_reaction_split(self._model, loads, self._held_activations(context))
-                np.add.at(passive, cols, point_force_to_spatial(r_c, f_pas))
-                np.add.at(active, (seg, cols), point_force_to_spatial(r_c, f_act))
+                f_passive.append(point_force_to_spatial(r_c, f_pas))
+                cells.append(seg * B + cols)
+                f_active.append(point_force_to_spatial(r_c, f_act))
             else:
-                np.add.at(passive, cols, point_force_to_spatial(r_c, loads.contact_force))
+                f_passive.append(point_force_to_spatial(r_c, loads.contact_force))
+        passive = _sum_rows(np.concatenate(rows), np.concatenate(f_passive), B)
+        active = _sum_rows(np.concatenate(cells), np.concatenate(f_active), S * B).reshape(S, B, 6)
         value.set_value(ActivationBasis(self._names, self._bodies, passive, active))
 
     def _calc_lines(self, context, value) -> None:
@@ -298,6 +302,12 @@ class MembraneMuscles(LeafSystem):
         a = np.clip(self._activations.Eval(context), 0.0, 1.0)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             np.concatenate([state.x.ravel(), state.v.ravel(), a, [context.get_time()]]))
+
+
+def _sum_rows(index: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+    """(n, 6) sums of the (m, 6) ``rows`` by ``index`` (m,), each sum in index order from zero."""
+    flat = (6 * index[:, None] + np.arange(6)).ravel()
+    return np.bincount(flat, weights=rows.ravel(), minlength=6 * n).reshape(n, 6)
 
 
 def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "membrane_muscles",
