@@ -15,8 +15,10 @@ contact dissipation time τ the penalty is k (d − τ v_n) n, implicit as well.
 deeper than ``recheck_depth`` into a surface re-solves the step once with it in the contact set. The
 residual forces are exact (equilibria are exact); only the path uses the PSD linearisation (Baraff &
 Witkin 1998). The interior system is SPD and banded: LAPACK's banded Cholesky, or sparse LU when the band is
-wide. Settings and their reasons: :class:`~shoulder_drake.muscles.settings.MembraneSettings`;
-measurements: docs/findings.md ("Membrane numerics").
+wide. Around the compiled element pass, the rest of the step (wrap penalty, right-hand side, recheck, update)
+is compiled as well (:mod:`shoulder_drake.muscles.step_kernels`, bit for bit the numpy code here, which stays
+as its reference and the fallback). Settings and their reasons:
+:class:`~shoulder_drake.muscles.settings.MembraneSettings`; measurements: docs/findings.md ("Membrane numerics").
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from scipy.linalg import solveh_banded
 from scipy.sparse.linalg import splu
 
 from shoulder_drake.muscles.basis import cross3
-from shoulder_drake.muscles import kernels
+from shoulder_drake.muscles import kernels, step_kernels
 from shoulder_drake.muscles.element_forces import _compiled_laws, _kernel_parameters, assemble_forces, evaluate
 from shoulder_drake.muscles.elements import line_stretch
 from shoulder_drake.muscles.elements import MembraneElements
@@ -79,6 +81,16 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
     Raises:
         FloatingPointError: if the step produced non-finite values (diverged).
     """
+    return _step(model, state, x_att, v_att, R_WS, p_WS, activation, h, w_WS, v_WSo, glue=kernels.AVAILABLE)
+
+
+def _step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: ArrayLike,
+          R_WS: ArrayLike, p_WS: ArrayLike, activation: ArrayLike | None = None,
+          h: float = 1e-3, w_WS: ArrayLike | None = None, v_WSo: ArrayLike | None = None, *,
+          glue: bool = True) -> MembraneState:
+    """:func:`step`. Where the element pass is compiled and ``glue`` is True, the work around it and the solve
+    is compiled too (:func:`_finish_compiled`); ``glue`` False keeps the numpy code, its reference (the two
+    agree bit for bit)."""
     R, p, a = check_inputs(model, state, R_WS, p_WS, activation)
     x_att = np.asarray(x_att, dtype=float)
     v_att = np.asarray(v_att, dtype=float)
@@ -109,6 +121,8 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
             y = np.zeros_like(v)
             y[model.attached] = q
             Ky += model.beta * axial_matvec(el, ev, y, model._att_index)
+    if glue and compiled is not None and _glue_applies(model, x, v, w_WS, v_WSo):
+        return _finish_compiled(model, x, v, x_att, v_att, R, p, h, w_WS, v_WSo, f, Ky, storage)
     rhs = f - Ky
     m = model.mass
     vI = v[I]
@@ -165,6 +179,63 @@ def step(model: MembraneModel, state: MembraneState, x_att: ArrayLike, v_att: Ar
     x_new[model.attached] = x_att
     v_new[model.attached] = v_att
     if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(v_new))):
+        raise FloatingPointError("membrane step diverged (non-finite node positions/velocities)")
+    return MembraneState(x=x_new, v=v_new)
+
+
+def _glue_applies(model: MembraneModel, x: NDArray, v: NDArray, w_WS, v_WSo) -> bool:
+    """Whether :func:`_finish_compiled` takes these arrays as they are (float64 states; surface velocities,
+    if given, one (3,) row per surface)."""
+    if x.dtype != np.float64 or v.dtype != np.float64:
+        return False
+    if w_WS is not None and v_WSo is not None:
+        S = len(model.surfaces)
+        return np.shape(w_WS) == (S, 3) and np.shape(v_WSo) == (S, 3)
+    return True
+
+
+_NONE3 = np.zeros((0, 3))
+_NONE1 = np.zeros(0)
+
+
+def _finish_compiled(model: MembraneModel, x: NDArray, v: NDArray, x_att: NDArray, v_att: NDArray, R: NDArray,
+                     p: NDArray, h: float, w_WS, v_WSo, f: NDArray, Ky: NDArray, storage: NDArray) -> MembraneState:
+    """The rest of :func:`_step` after the compiled element pass (forces ``f``, ``Ky`` and the band
+    ``storage`` with the elements' entries), with :mod:`shoulder_drake.muscles.step_kernels`: the same
+    operations as the numpy code there, in the same order (bit-equal results)."""
+    band = model._band
+    I = model.interior
+    groups = model.__dict__.get("_wrap_groups")
+    if groups is None:
+        groups = step_kernels.wrap_groups(band, len(model.pair_node))
+        model.__dict__["_wrap_groups"] = groups
+    v_car = model.carrier @ v_att
+    n_pairs = len(model.pair_node)
+    if n_pairs:
+        points = step_kernels.gather_rows(x, model.pair_node)
+        d1, nrm = depth_normal(points, model.pair_surface, model.surfaces, R, p)
+        moving = w_WS is not None and v_WSo is not None
+        w = np.asarray(w_WS, dtype=float) if moving else _NONE3
+        vo = np.asarray(v_WSo, dtype=float) if moving else _NONE3
+        on, d_pred, nrm, k_on, fw = step_kernels.wrap_pass(
+            points, d1, nrm, v, model.pair_node, model.pair_surface, p, moving, w, vo, model.pair_k, h,
+            model.contact_dissipation_time, contact_stiffness_factor(model, h), model.n_nodes)
+    else:
+        k_on, nrm, fw = _NONE1, _NONE3, _NONE3
+    b = step_kernels.interior_rhs(f, Ky, v, v_car, model.mass, I, model.alpha, model.gravity, fw, n_pairs > 0, h)
+    step_kernels.add_wraps_and_mass(storage, k_on, nrm, *groups, h * h, band.diag, model.mass, I,
+                                    1.0 + h * model.alpha)
+    dv = _solve(band, storage, b).reshape(-1, 3)
+    if n_pairs and model.recheck_depth is not None:
+        off, x_end, surf = step_kernels.recheck_points(on, x, v, dv, model.pair_node, model.pair_surface,
+                                                       model._interior_pos, h)
+        if len(off):
+            d_end, n_end = depth_normal(x_end, surf, model.surfaces, R, p)
+            new, d_new, n_new = step_kernels.recheck_select(off, d_end, n_end, model.recheck_depth)
+            if len(new):
+                dv = _recheck_resolve(model, x, v, dv, h, p, new, d_new, n_new, storage, b, w_WS, v_WSo)
+    x_new, v_new, finite = step_kernels.advance(x, v, dv, I, model.attached, x_att, v_att, h)
+    if not finite:
         raise FloatingPointError("membrane step diverged (non-finite node positions/velocities)")
     return MembraneState(x=x_new, v=v_new)
 
@@ -236,7 +307,6 @@ def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray,
     """Re-solve once if nodes outside the linearised contact set would end deeper than
     ``model.recheck_depth`` inside a surface (e.g. at an activation onset, when a node at rest
     is pulled into a surface it does not touch yet); those pairs join the set."""
-    band = model._band
     off = np.flatnonzero(~on)
     if not len(off):
         return dv
@@ -248,12 +318,21 @@ def _recheck_contacts(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray,
     new = off[sel]
     if not len(new):
         return dv
+    return _recheck_resolve(model, x, v, dv, h, p, new, d_end[sel], n_end[sel], storage, b, w_WS, v_WSo)
+
+
+def _recheck_resolve(model: MembraneModel, x: NDArray, v: NDArray, dv: NDArray, h: float, p: NDArray,
+                     new: NDArray, d_new: NDArray, n_new: NDArray, storage: NDArray, b: NDArray,
+                     w_WS=None, v_WSo=None) -> NDArray:
+    """The re-solve of :func:`_recheck_contacts` with the pairs ``new`` (their end depths ``d_new`` and normals
+    ``n_new``) joining the contact set."""
+    band = model._band
+    pos = model._interior_pos
     k = model.pair_k[new]
     # Linearised about the predicted end of the step: depth d_end there, so at v_new = v + dv' the
     # depth is d_end - h n.(dv' - dv), i.e. d_pred_eff = d_end + h n.dv in the step's form (the start
     # depth may be meaningless: -inf for a node that comes in past a cylinder's end).
-    n_new = n_end[sel]
-    d_eff = d_end[sel] + h * (n_new * dv[pos[model.pair_node[new]]]).sum(axis=1)
+    d_eff = d_new + h * (n_new * dv[pos[model.pair_node[new]]]).sum(axis=1)
     tau = model.contact_dissipation_time
     f_new = k * d_eff
     if tau > 0:  # the same dissipation as the step's own pairs, about the start velocity
