@@ -8,9 +8,18 @@ Bit for bit (the default) or within tolerances (``--tolerant``): |Δ JRF| ≤ 0.
 column; the force columns within the same 0.5 %BW in N), activations within 1e-4, angles within 0.1°, ROM
 within 0.1°, every other column within 1e-6 relative. Exit status 0 when they agree, 1 when not.
 
+Against the rounding envelope (``--envelope RERUN_DIR``): a scenario amplifies rounding (docs/findings.md,
+"Sensitivity to rounding"), so a change that reorders floating-point operations cannot keep every sample
+within fixed tolerances. RERUN_DIR is BEFORE's code run again with only the rounding changed (e.g. the
+numpy reference kernel, ``[defaults.membranes] kernel = "numpy"``). Per outcome (ROM, mean |JRF|
+difference from intact, |JRF| at 30/60/90/120° of the raise, tracked time) it prints the largest
+|AFTER − BEFORE| over the scenarios beside the largest |RERUN − BEFORE|, and passes when every change is
+within the envelope or within the fixed tolerance above (ROM 0.1°, |JRF| 0.5 %BW, mean difference 0.5
+percentage points, tracked time one log period).
+
 Usage::
 
-    python tools/compare_studies.py BEFORE_DIR AFTER_DIR [--tolerant]
+    python tools/compare_studies.py BEFORE_DIR AFTER_DIR [--tolerant | --envelope RERUN_DIR]
 """
 
 from __future__ import annotations
@@ -107,12 +116,68 @@ def compare_studies(before: Path, after: Path, tolerant: bool = False) -> list[s
     return out
 
 
+#: The outcomes of the envelope comparison: name -> (unit, fixed tolerance).
+OUTCOMES = {"rom_deg": ("deg", 0.1), "mean_jrf_difference_pct": ("pp", 0.5), "jrf_bw_pct_at_30": ("%BW", 0.5),
+            "jrf_bw_pct_at_60": ("%BW", 0.5), "jrf_bw_pct_at_90": ("%BW", 0.5), "jrf_bw_pct_at_120": ("%BW", 0.5),
+            "tracked_s": ("s", 0.01)}
+
+
+def study_outcomes(folder: Path) -> pd.DataFrame:
+    """Per scenario of a study folder: ROM, mean |JRF| difference from intact, |JRF| (%BW) at 30/60/90/120°
+    of the tracked raise (NaN where not reached) and the simulated (tracked) time."""
+    from shoulder_drake.analysis.study_io import load_timeseries
+    from shoulder_drake.analysis.tables import flexion_curve
+
+    rom = pd.read_csv(folder / "rom.csv").set_index("scenario")["rom_deg"]
+    diff = pd.read_csv(folder / "jrf_difference.csv").set_index("scenario")["mean_jrf_difference_pct"]
+    rows = {}
+    for name in rom.index:
+        ts = load_timeseries(folder / name / "timeseries.csv", allow_nan=True)
+        x, y = flexion_curve(ts, "jrf_bw_pct")
+        row = {"rom_deg": rom[name], "mean_jrf_difference_pct": diff.get(name, np.nan),
+               "tracked_s": float(ts["time"].iloc[-1])}
+        for angle in (30, 60, 90, 120):
+            row[f"jrf_bw_pct_at_{angle}"] = float(np.interp(angle, x, y)) if len(x) and x[-1] >= angle else np.nan
+        rows[name] = row
+    return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def envelope_report(before: Path, after: Path, rerun: Path) -> tuple[list[str], bool]:
+    """The envelope comparison (module docstring): report lines, and whether AFTER is within it."""
+    b, a, r = study_outcomes(before), study_outcomes(after), study_outcomes(rerun)
+    common = b.index.intersection(a.index).intersection(r.index)
+    lines = [f"{'outcome':26s} {'|after-before| max':>18s} {'(scenario)':>18s} {'|rerun-before| max':>19s}  verdict"]
+    ok_all = True
+    for col, (unit, tol) in OUTCOMES.items():
+        d = (a.loc[common, col] - b.loc[common, col]).abs()
+        e = (r.loc[common, col] - b.loc[common, col]).abs()
+        # a value on one side only (an angle reached in one run, not the other) counts as beyond tolerance
+        one_sided_d = int((a.loc[common, col].isna() != b.loc[common, col].isna()).sum())
+        one_sided_e = int((r.loc[common, col].isna() != b.loc[common, col].isna()).sum())
+        dmax, emax = float(d.max(skipna=True) if d.notna().any() else 0.0), float(e.max(skipna=True) if e.notna().any() else 0.0)
+        within = dmax <= max(emax, tol) and one_sided_d <= one_sided_e
+        ok_all &= within
+        where = str(d.idxmax()) if d.notna().any() else "-"
+        extra = f"; reached on one side only: {one_sided_d} (rerun {one_sided_e})" if one_sided_d or one_sided_e else ""
+        lines.append(f"{col:26s} {dmax:13.3g} {unit:4s} {where:>18s} {emax:14.3g} {unit:4s}  "
+                     f"{'within' if within else 'BEYOND'}{extra}")
+    return lines, ok_all
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
-    parser.add_argument("--tolerant", action="store_true", help="within the stated tolerances, not bit for bit")
+    mode_group = parser.add_mutually_exclusive_group()
+    mode_group.add_argument("--tolerant", action="store_true", help="within the stated tolerances, not bit for bit")
+    mode_group.add_argument("--envelope", type=Path, default=None,
+                            help="BEFORE's code rerun with only the rounding changed: compare outcomes against it")
     args = parser.parse_args(argv)
+    if args.envelope is not None:
+        lines, ok = envelope_report(args.before, args.after, args.envelope)
+        print("\n".join(lines))
+        print("WITHIN THE ROUNDING ENVELOPE" if ok else "BEYOND THE ROUNDING ENVELOPE")
+        return 0 if ok else 1
     diffs = compare_studies(args.before, args.after, args.tolerant)
     mode = "within tolerance" if args.tolerant else "bit for bit"
     if diffs:

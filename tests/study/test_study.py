@@ -404,3 +404,33 @@ def test_a_scenario_takes_its_muscle_data_from_its_file(tmp_path):
     assert str(err.value).startswith(f"{f}: scenario[0] 'x'")
     proc = cli("run", "intact", "--out", str(tmp_path / "o"), "--muscles", str(tmp_path / "broken.toml"))
     assert proc.returncode == 2 and "--muscles" in proc.stderr and "lambda_ofl" in proc.stderr
+
+
+@pytest.mark.slow
+def test_compare_studies_judges_a_change_against_the_rounding_envelope(tiny_study, tmp_path):
+    import shutil
+
+    from tool_module import load_tool, unload_tool
+
+    tool = load_tool("compare_studies")
+    try:
+        out, _ = tiny_study
+        copies = {}
+        for name, shift in (("after", 0.5), ("rerun_same", 0.0), ("rerun_wide", 1.0)):
+            copies[name] = shutil.copytree(out, tmp_path / name)
+            rom = pd.read_csv(copies[name] / "rom.csv")
+            rom.loc[rom["scenario"] == "ssp", "rom_deg"] += shift
+            rom.to_csv(copies[name] / "rom.csv", index=False)
+        outcomes = tool.study_outcomes(out)
+        assert set(outcomes.index) == set(STUDY_SCENARIOS) and outcomes.loc["intact", "tracked_s"] > 0
+        # the same study: every difference zero, within
+        lines, ok = tool.envelope_report(out, copies["rerun_same"], copies["rerun_same"])
+        assert ok and len(lines) == 1 + len(tool.OUTCOMES)
+        # 0.5 deg of ROM where rounding alone moved nothing: beyond the 0.1 deg tolerance
+        lines, ok = tool.envelope_report(out, copies["after"], copies["rerun_same"])
+        assert not ok and any(ln.startswith("rom_deg") and "BEYOND" in ln for ln in lines)
+        # the same 0.5 deg where a rerun with only the rounding changed moved it by 1 deg: within
+        lines, ok = tool.envelope_report(out, copies["after"], copies["rerun_wide"])
+        assert ok, lines
+    finally:
+        unload_tool(tool)
