@@ -379,21 +379,34 @@ def _solve(band: _Band, storage: NDArray, b: NDArray) -> NDArray:
 
 def settle(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,
            activation: ArrayLike | None = None, h: float = 1e-3, max_steps: int = 5000,
-           v_tol: float = 1e-7) -> tuple[MembraneState, int]:
-    """Step with the attached nodes held until every interior speed is below ``v_tol``.
+           v_tol: float = 1e-7, *, forces=None, force_tol: float = 0.0,
+           check_every: int = 10) -> tuple[MembraneState, int]:
+    """Step with the attached nodes held until every interior speed is below ``v_tol``, or, with ``forces``,
+    until the forces it gives have settled.
 
     Args:
         model, state, R_WS, p_WS, activation, h: as for :func:`step`.
         max_steps: step limit.
         v_tol: speed below which the membranes count as quiet [m/s].
+        forces: optional callable state -> array of forces [N] (e.g.
+            :func:`shoulder_drake.muscles.loads.bone_forces`): every ``check_every`` steps, the settle stops
+            when none of them changed by more than ``force_tol`` since the last check.
+        force_tol: [N].
+        check_every: steps between the force checks.
 
     Returns:
         The settled state and the number of steps taken.
     """
     x_att = state.x[model.attached].copy()
     zero = np.zeros_like(x_att)
+    last = forces(state) if forces is not None else None
     for k in range(1, max_steps + 1):
         state = step(model, state, x_att, zero, R_WS, p_WS, activation, h)
         if np.abs(state.v).max(initial=0.0) < v_tol:
             return state, k
+        if last is not None and k % check_every == 0:
+            now = forces(state)
+            if np.abs(now - last).max(initial=0.0) <= force_tol:
+                return state, k
+            last = now
     return state, max_steps

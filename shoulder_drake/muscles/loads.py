@@ -262,6 +262,16 @@ def _touching_elements(model: MembraneModel, static: _Static, nodes: NDArray) ->
     return kept
 
 
+def bone_forces(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,
+                activation: ArrayLike) -> NDArray[np.float64]:
+    """The forces the membranes apply to the bones at ``activation``, as one flat array [N]: each attached
+    node's elastic and damping force (Na x 3), then each wrap surface's resultant reaction (S x 3); for
+    watching a settle (:func:`shoulder_drake.muscles.integrator.settle`)."""
+    loads = membrane_loads(model, state, R_WS, p_WS, np.zeros(model.n_segments))
+    return np.concatenate([(loads.attached_force(activation) + loads.attached_damping).ravel(),
+                           loads.surface_force.ravel()])
+
+
 def _membrane_loads_reference(model: MembraneModel, state: MembraneState, R_WS: ArrayLike, p_WS: ArrayLike,
                               activation: ArrayLike | None = None, w_WS: ArrayLike | None = None,
                               v_WSo: ArrayLike | None = None) -> MembraneLoads:

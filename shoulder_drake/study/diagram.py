@@ -33,6 +33,7 @@ from shoulder_drake.control.stability import GlenoidStability
 from shoulder_drake.motion.targets import TargetMotion
 from shoulder_drake.muscles.assembly import MuscleAssembly, assemble_muscles
 from shoulder_drake.muscles.integrator import settle
+from shoulder_drake.muscles.loads import bone_forces
 from shoulder_drake.muscles.membranes import join_segment_states
 from shoulder_drake.skeleton.model import ShoulderModel, build_model
 from shoulder_drake.study.preparation import Preparation, preparation_key, prepare
@@ -42,6 +43,14 @@ from shoulder_drake.systems.joint_load_monitor import AddJointLoadMonitor, Joint
 from shoulder_drake.systems.marker_trajectory_source import MarkerTrajectorySource
 from shoulder_drake.systems.membrane_coupling import MembraneCoupling, coupling_slot_counts
 from shoulder_drake.systems.membrane_muscles import AddMembraneMuscles, MembraneMuscles
+
+#: The settles under the holding activations (:meth:`ScenarioDiagram.create_initial_context`) stop when no
+#: force of the membranes on the bones (each attached node's, each wrap surface's) changed by more than this
+#: over the last SETTLE_CHECK_STEPS steps [N]. Measured (intact, 9 x 17): the first settle reaches it after
+#: ~170 steps, the second after ~50, within ~1.5 mN of the forces after 400 steps, which are up to 69 N
+#: (2e-5 of them); the previous fixed 400 steps added nothing the bones feel.
+SETTLE_FORCE_TOL = 1e-3
+SETTLE_CHECK_STEPS = 10
 
 
 @dataclass
@@ -102,14 +111,15 @@ class ScenarioDiagram:
         cc = self.controller.GetMyContextFromRoot(context)
         self.controller.seed_contact_results(
             context, plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(context)))
+        m = self.muscles.membranes
         for _ in range(iterations):
             a = self.controller.static_activations(cc)
             state, R_WS, p_WS = self.membranes.current_state(mc)
-            # 0.4 s of membrane time. It ends on the step budget, not on v_tol: a slow creep of the least-
-            # stretched membranes (~1e-4 m/s, overdamped by the 200 1/s mass damping) outlasts it. The forces
-            # on the bones have settled by then: measured (intact, 9 x 17, first iteration) within 3 mN of
-            # their values after 3000 steps, the largest being 19 N; within 8 mN after 50 steps.
-            settled, _ = settle(self.muscles.membranes, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5)
+            # Until the forces on the bones have settled (SETTLE_FORCE_TOL), at most 0.4 s of membrane time.
+            # The speeds never get below v_tol: a slow creep of the least-stretched membranes (~1e-4 m/s,
+            # overdamped by the 200 1/s mass damping) outlasts it, while the forces are steady.
+            settled, _ = settle(m, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5, check_every=SETTLE_CHECK_STEPS,
+                                forces=lambda s: bone_forces(m, s, R_WS, p_WS, a), force_tol=SETTLE_FORCE_TOL)
             self.membranes.set_membrane_state(mc, settled, activations=a)
         return context
 

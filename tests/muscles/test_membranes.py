@@ -91,6 +91,32 @@ def _multi_model():
     return specs, surf, R, p
 
 
+def test_settle_stops_when_the_forces_on_the_bones_have_settled():
+    """With ``forces``, the settle stops at the first check where no force changed by more than
+    ``force_tol`` over the last ``check_every`` steps: earlier than the speed criterion, with those forces
+    already within a few tolerances of where a long settle takes them."""
+    from shoulder_drake.muscles.loads import bone_forces
+
+    specs, surf, R, p = _multi_model()
+    model = build_model(specs, surf)
+    a = np.array([0.7, 1.0, 0.4])
+    seen = []
+
+    def forces(state):
+        f = bone_forces(model, state, R, p, a)
+        seen.append(f)
+        return f
+
+    st, n = settle(model, rest_state(model), R, p, a, v_tol=1e-11, max_steps=20000, forces=forces,
+                   force_tol=1e-3, check_every=10)
+    assert n % 10 == 0 and len(seen) == n // 10 + 1
+    assert np.abs(seen[-1] - seen[-2]).max() <= 1e-3 < np.abs(seen[-2] - seen[-3]).max()
+    long, m = settle(model, rest_state(model), R, p, a, v_tol=1e-11, max_steps=20000)
+    assert n < m
+    assert np.abs(bone_forces(model, st, R, p, a) - bone_forces(model, long, R, p, a)).max() < 5e-3  # measured 1.3e-4 N of 41 N
+    np.testing.assert_array_equal(seen[-1], bone_forces(model, st, R, p, a))
+
+
 def test_balance_in_quiet_equilibrium():
     specs, surf, R, p = _multi_model()
     model = build_model(specs, surf)
