@@ -12,7 +12,7 @@ Against the rounding envelope (``--envelope RERUN_DIR``): a scenario amplifies r
 "Sensitivity to rounding"), so a change that reorders floating-point operations cannot keep every sample
 within fixed tolerances. RERUN_DIR is BEFORE's code run again with only the rounding changed (e.g. the
 numpy reference kernel, ``[defaults.membranes] kernel = "numpy"``). Per outcome (ROM, mean |JRF|
-difference from intact, |JRF| at 30/60/90/120° of the raise, tracked time) it prints the largest
+difference from intact, |JRF| at 30/60/90/120° of the raise pooled, tracked time) it prints the largest
 |AFTER − BEFORE| over the scenarios beside the largest |RERUN − BEFORE|, and passes when every change is
 within the envelope or within the fixed tolerance above (ROM 0.1°, |JRF| 0.5 %BW, mean difference 0.5
 percentage points, tracked time one log period).
@@ -116,10 +116,16 @@ def compare_studies(before: Path, after: Path, tolerant: bool = False) -> list[s
     return out
 
 
-#: The outcomes of the envelope comparison: name -> (unit, fixed tolerance).
-OUTCOMES = {"rom_deg": ("deg", 0.1), "mean_jrf_difference_pct": ("pp", 0.5), "jrf_bw_pct_at_30": ("%BW", 0.5),
-            "jrf_bw_pct_at_60": ("%BW", 0.5), "jrf_bw_pct_at_90": ("%BW", 0.5), "jrf_bw_pct_at_120": ("%BW", 0.5),
-            "tracked_s": ("s", 0.01)}
+#: The outcomes of the envelope comparison: name -> (the study_outcomes columns it pools, unit, fixed
+#: tolerance). The |JRF| at the four angles are one outcome: one rerun samples the rounding's effect at each
+#: angle once, and where it lands is chance (in the issue 17 check it moved |JRF| by 6.3 %BW at 60° and by
+#: 0.3 at 120°), so the envelope is the largest effect over all four.
+OUTCOMES = {
+    "rom_deg": (("rom_deg",), "deg", 0.1),
+    "mean_jrf_difference_pct": (("mean_jrf_difference_pct",), "pp", 0.5),
+    "jrf_bw_pct_at_30_60_90_120": (tuple(f"jrf_bw_pct_at_{a}" for a in (30, 60, 90, 120)), "%BW", 0.5),
+    "tracked_s": (("tracked_s",), "s", 0.01),
+}
 
 
 def study_outcomes(folder: Path) -> pd.DataFrame:
@@ -146,20 +152,23 @@ def envelope_report(before: Path, after: Path, rerun: Path) -> tuple[list[str], 
     """The envelope comparison (module docstring): report lines, and whether AFTER is within it."""
     b, a, r = study_outcomes(before), study_outcomes(after), study_outcomes(rerun)
     common = b.index.intersection(a.index).intersection(r.index)
-    lines = [f"{'outcome':26s} {'|after-before| max':>18s} {'(scenario)':>18s} {'|rerun-before| max':>19s}  verdict"]
+    lines = [f"{'outcome':26s} {'|after-before| max':>18s} {'(scenario)':>22s} {'|rerun-before| max':>19s}  verdict"]
     ok_all = True
-    for col, (unit, tol) in OUTCOMES.items():
-        d = (a.loc[common, col] - b.loc[common, col]).abs()
-        e = (r.loc[common, col] - b.loc[common, col]).abs()
-        # a value on one side only (an angle reached in one run, not the other) counts as beyond tolerance
-        one_sided_d = int((a.loc[common, col].isna() != b.loc[common, col].isna()).sum())
-        one_sided_e = int((r.loc[common, col].isna() != b.loc[common, col].isna()).sum())
-        dmax, emax = float(d.max(skipna=True) if d.notna().any() else 0.0), float(e.max(skipna=True) if e.notna().any() else 0.0)
+    for name, (cols, unit, tol) in OUTCOMES.items():
+        cols = list(cols)
+        d = (a.loc[common, cols] - b.loc[common, cols]).abs().stack()  # (scenario, column) -> |difference|
+        e = (r.loc[common, cols] - b.loc[common, cols]).abs().stack()
+        # a value on one side only (an angle reached in one run, not the other) must be matched by the rerun
+        one_sided_d = int((a.loc[common, cols].isna() != b.loc[common, cols].isna()).to_numpy().sum())
+        one_sided_e = int((r.loc[common, cols].isna() != b.loc[common, cols].isna()).to_numpy().sum())
+        dmax = float(d.max()) if len(d) else 0.0
+        emax = float(e.max()) if len(e) else 0.0
         within = dmax <= max(emax, tol) and one_sided_d <= one_sided_e
         ok_all &= within
-        where = str(d.idxmax()) if d.notna().any() else "-"
+        where = (d.idxmax()[0] if len(cols) == 1 else f"{d.idxmax()[0]} {d.idxmax()[1].rsplit('_', 1)[-1]}°") if len(d) else "-"
+        col = name
         extra = f"; reached on one side only: {one_sided_d} (rerun {one_sided_e})" if one_sided_d or one_sided_e else ""
-        lines.append(f"{col:26s} {dmax:13.3g} {unit:4s} {where:>18s} {emax:14.3g} {unit:4s}  "
+        lines.append(f"{col:26s} {dmax:13.3g} {unit:4s} {where:>22s} {emax:14.3g} {unit:4s}  "
                      f"{'within' if within else 'BEYOND'}{extra}")
     return lines, ok_all
 
