@@ -410,38 +410,6 @@ def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
     return (V * w[:, None, :]) @ V.transpose(0, 2, 1)
 
 
-def _zero_diagonal_basis(C: NDArray) -> NDArray:
-    """An orthogonal Q with Qᵀ C Q of zero diagonal, for a symmetric C of (near) zero trace: plane rotations,
-    each zeroing one diagonal entry against one of the other sign (the last entry is then the trace).
-    Plain floats: C is at most 6 x 6, where numpy's per-call overhead is the whole cost."""
-    n = len(C)
-    A = C.tolist()
-    Q = [[1.0 if r == c else 0.0 for c in range(n)] for r in range(n)]
-    todo = list(range(n))
-    scale = max(max(abs(x) for x in row) for row in A) if n else 0.0
-    while len(todo) > 1:
-        i = max(todo, key=lambda t: A[t][t])
-        j = min(todo, key=lambda t: A[t][t])
-        a, dd, bb = A[i][i], A[j][j], A[i][j]
-        if a <= 1e-15 * scale or dd >= -1e-15 * scale:
-            break  # what is left is zero (to rounding)
-        # new A_ii = a cos² + 2 bb cos sin + dd sin² = 0: t = tan θ solves a + 2 bb t + dd t² = 0 (a dd < 0)
-        disc = math.sqrt(bb * bb - a * dd)
-        t = min(((-bb + disc) / dd, (-bb - disc) / dd), key=abs)
-        co = 1.0 / math.sqrt(1.0 + t * t)
-        si = t * co
-        # basis vector i -> co e_i + si e_j, j -> -si e_i + co e_j: the columns of A and Q, then A's rows
-        for M in (A, Q):
-            for row in M:
-                ci, cj = row[i], row[j]
-                row[i], row[j] = co * ci + si * cj, co * cj - si * ci
-        ri, rj = A[i], A[j]
-        A[i] = [co * x + si * y for x, y in zip(ri, rj)]
-        A[j] = [co * y - si * x for x, y in zip(ri, rj)]
-        todo.remove(i)
-    return np.array(Q).reshape(n, n)
-
-
 def attachment_stiffness(model: MembraneModel, x: ArrayLike, activation: ArrayLike, h: float,
                          attached_body: ArrayLike) -> NDArray[np.float64]:
     """:meth:`CouplingModel.attachment_stiffness` of ``model`` with its attached nodes on ``attached_body``
