@@ -183,16 +183,20 @@ def _wrap_geometry(model, muscles_path):
 
 
 def mesh_segments(model, *, resolution: tuple[int, int] = DEFAULT_RESOLUTION, muscles_path=None,
-                  sigma_max: float = SIGMA_MAX, settings: MembraneSettings | None = None) -> tuple[SegmentSpec, ...]:
+                  sigma_max: float = SIGMA_MAX, settings: MembraneSettings | None = None,
+                  compiled_drape: bool = True) -> tuple[SegmentSpec, ...]:
     """Mesh every segment of the muscle data file, torn or not, at the native rest pose.
 
-    This is the costly part of :func:`assemble_muscles` (draping over the wrap surfaces: ~7 s at 9 x 17),
-    and it is the same for every scenario of one muscle data file and resolution, with or without an
-    implant; :func:`assemble_muscles` takes its result (``specs``).
+    This is the costly part of :func:`assemble_muscles` (draping over the wrap surfaces), and it is the same
+    for every scenario of one muscle data file and resolution, with or without an implant;
+    :func:`assemble_muscles` takes its result (``specs``).
 
     Args:
         model, resolution, muscles_path, sigma_max, settings: as for :func:`assemble_muscles` (the settings'
             ``thickness_rule``).
+        compiled_drape: drape with the compiled kernel (:func:`~shoulder_drake.muscles.mesh.drape_compiled`,
+            numba) rather than the numpy reference :func:`~shoulder_drake.muscles.mesh.drape` (~6-9 s at
+            9 x 17); the meshes are the same bit for bit (tests/muscles/test_mesh_batch.py).
 
     Returns:
         One :class:`~shoulder_drake.muscles.membranes.SegmentSpec` per segment, in the file's order.
@@ -211,7 +215,7 @@ def mesh_segments(model, *, resolution: tuple[int, int] = DEFAULT_RESOLUTION, mu
             to_world(seg.origin_body, seg.origin_line), to_world(seg.insertion_body, seg.insertion_line),
             n_across, n_along, via_lines=[to_world(v.body, v.points) for v in seg.via_lines],
             surfaces=surfaces, surface_ids=[names.index(n) for n in seg.wrap_surfaces], R_WS=R_WS, p_WS=p_WS,
-            name=seg.name, tendon_length=seg.adherent_tendon_length)
+            name=seg.name, tendon_length=seg.adherent_tendon_length, compiled_drape=compiled_drape)
         thickness_rule = (settings or MembraneSettings()).thickness_rule
         if thickness_rule == "design":
             t = (seg.volume / mesh.reference_area()) if seg.volume is not None else (
