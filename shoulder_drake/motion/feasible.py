@@ -178,6 +178,100 @@ def _residuals(ik: SkeletonIK, q, targets, q_prev, continuity):
     return np.concatenate(res), np.vstack(jac)
 
 
+#: Whether :func:`feasible_paths` solves with :class:`_FrameResiduals` and :func:`_last_evaluation` (True) or
+#: with :func:`_residuals` evaluated afresh at every request (False: the reference of the tests, the code as it
+#: was before). The two give bit-identical paths (``tests/motion/test_feasible_fast.py``); the compiled
+#: ellipsoid distance has its own switch (:data:`shoulder_drake.muscles.kernels.AVAILABLE`).
+_FAST = True
+
+
+class _FrameResiduals:
+    """:func:`_residuals` for the solves of one :func:`feasible_paths` call, with what does not depend on q
+    looked up once: the landmark frames and the square roots of their weights, the ligaments' frames, points
+    and rest lengths, the contact bodies, the continuity block. Each value is computed by the same operations
+    on the same operands as in :func:`_residuals` (the contact spheres' positions, which :func:`_residuals`
+    computes and drops, are not computed), so the residuals and Jacobians are bit for bit the same.
+    """
+
+    def __init__(self, ik: SkeletonIK, names, continuity: float):
+        plant = ik.plant
+        self.ik, self.plant, self.context, self.world = ik, plant, ik.context, ik.world
+        self.targets = {n: (ik.frames[n], np.sqrt(ik.weights[n])) for n in names}
+        self.origin = np.zeros(3)
+        self.ligaments = [(plant.get_body(lig.bodyA()).body_frame(), lig.p_AP(),
+                           plant.get_body(lig.bodyB()).body_frame(), lig.p_BQ(), lig.distance())
+                          for lig in ik.ligaments]
+        self.thorax = plant.GetBodyByName(ik.contact.thorax_body)
+        self.scapula = plant.GetBodyByName(ik.contact.scapula_body)
+        self.scapula_frame = self.scapula.body_frame()
+        self.p_SC = list(ik.contact.p_SC)
+        self.on = ik.contact_active
+        self.continuity = continuity
+        self.continuity_jac = continuity * np.eye(ik.nq)
+
+    def _point(self, frame, p_FP):
+        p = self.plant.CalcPointsPositions(self.context, frame, p_FP, self.world).ravel()
+        return p, self._jacobian(frame, p_FP)
+
+    def _jacobian(self, frame, p_FP):
+        return self.plant.CalcJacobianTranslationalVelocity(self.context, JacobianWrtVariable.kQDot, frame, p_FP,
+                                                            self.world, self.world)
+
+    def __call__(self, q, targets, q_prev):
+        """``_residuals(ik, q, targets, q_prev, continuity)``; ``targets`` has names given at construction."""
+        self.ik.set(q)
+        res, jac = [], []
+        for name, target in targets.items():
+            frame, w = self.targets[name]
+            p, J = self._point(frame, self.origin)
+            res.append(w * (p - target))
+            jac.append(w * J)
+        lengths, rows = [], []  # SkeletonIK.ligament_lengths
+        for frame_A, p_AP, frame_B, p_BQ, distance in self.ligaments:
+            pP, JP = self._point(frame_A, p_AP)
+            pQ, JQ = self._point(frame_B, p_BQ)
+            d = pQ - pP
+            length = np.linalg.norm(d)
+            lengths.append(length - distance)
+            rows.append(d / length @ (JQ - JP))
+        dl, Jl = np.array(lengths), np.array(rows)
+        res.append(dl / LIGAMENT_SCALE * 1e-3)
+        jac.append(Jl / LIGAMENT_SCALE * 1e-3)
+        X_WT = self.plant.EvalBodyPoseInWorld(self.context, self.thorax)  # SkeletonIK.gaps
+        X_WS = self.plant.EvalBodyPoseInWorld(self.context, self.scapula)
+        g, normals, _ = self.ik.contact.gaps(X_WT, X_WS)
+        Jg = np.array([n @ self._jacobian(self.scapula_frame, p) for n, p in zip(normals, self.p_SC)])
+        scale = np.where(g < 0, PENETRATION_SCALE, GLIDE_SCALE)
+        on = self.on
+        res.append(g[on] / scale[on] * 1e-3)
+        jac.append(Jg[on] / scale[on, None] * 1e-3)
+        if q_prev is not None:
+            res.append(self.continuity * (q - q_prev))
+            jac.append(self.continuity_jac)
+        return np.concatenate(res), np.vstack(jac)
+
+
+def _last_evaluation(fun):
+    """``fun(x) -> (residual, Jacobian)``, remembering the last x and its value.
+
+    ``least_squares(method="lm")`` asks for the residual and the Jacobian at the same x in separate calls
+    (and asks again at x0: VectorFunction, then MINPACK), ~1.9 requests per distinct x in the study's motion;
+    ``fun`` is deterministic, so the value at an equal x (same bytes) is what a fresh call would return, bit
+    for bit. The callers hand out copies, so an in-place change by the solver cannot reach the remembered value.
+    """
+    last = [None, None]
+
+    def cached(x):
+        x = np.asarray(x)
+        key = (x.dtype.str, x.shape, x.tobytes())
+        if last[0] != key:
+            last[1] = fun(x)
+            last[0] = key
+        return last[1]
+
+    return cached
+
+
 def feasible_paths(
     ik: SkeletonIK,
     times: np.ndarray,
@@ -219,11 +313,16 @@ def feasible_paths(
         raise ValueError("no usable landmark targets on a moving body")
     q = np.zeros((T, ik.nq))
     q_prev = np.zeros(ik.nq) if q0 is None else np.asarray(q0, dtype=float)
+    fast = _FrameResiduals(ik, usable, continuity) if _FAST else None
     for k in range(T):
         frame_targets = {n: v[k] for n, v in usable.items() if np.all(np.isfinite(v[k]))}
-        fun = lambda x: _residuals(ik, x, frame_targets, q_prev if k else None, continuity)  # noqa: E731
-        sol = least_squares(lambda x: fun(x)[0], q_prev, jac=lambda x: fun(x)[1], method="lm", xtol=1e-10,
-                            ftol=1e-12, max_nfev=200)
+        if fast is not None:
+            fun = _last_evaluation(lambda x: fast(x, frame_targets, q_prev if k else None))
+            res, jac = (lambda x: fun(x)[0].copy()), (lambda x: fun(x)[1].copy())
+        else:
+            fun = lambda x: _residuals(ik, x, frame_targets, q_prev if k else None, continuity)  # noqa: E731
+            res, jac = (lambda x: fun(x)[0]), (lambda x: fun(x)[1])
+        sol = least_squares(res, q_prev, jac=jac, method="lm", xtol=1e-10, ftol=1e-12, max_nfev=200)
         q[k] = q_prev = sol.x
     landmarks = {n: np.zeros((T, 3)) for n in ik.model.landmark_frames}
     residual = {n: np.full(T, np.nan) for n in usable}

@@ -17,14 +17,23 @@ kinematics and for divergence checks.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Ellipsoid, Role, Sphere
 
+from shoulder_drake.muscles import kernels
+
 
 def ellipsoid_distance(p_E: np.ndarray, radii: np.ndarray, iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """Signed Euclidean distance of points from an axis-aligned ellipsoid, and the outward normal.
+
+    Compiled (numba, :func:`_ellipsoid_distance_loop`) when
+    :data:`~shoulder_drake.muscles.kernels.AVAILABLE`, else numpy (:func:`_ellipsoid_distance_numpy`, the
+    reference); the two perform the same floating-point operations in the same order and agree bit for bit
+    on finite input (``tests/motion/test_feasible_fast.py``). The inverse kinematics calls this with a few points per
+    residual, where numpy's per-operation overhead on (3, 3) arrays dominated.
 
     Args:
         p_E: (n, 3) points in the ellipsoid frame (m).
@@ -34,6 +43,17 @@ def ellipsoid_distance(p_E: np.ndarray, radii: np.ndarray, iterations: int = 60)
     Returns:
         d (n,) signed distance (> 0 outside, m), n (n, 3) unit outward normal at the closest point.
     """
+    if kernels.AVAILABLE:
+        p = np.atleast_2d(np.asarray(p_E, dtype=float))
+        r = np.asarray(radii, dtype=float)
+        if p.ndim == 2 and p.shape[1] == 3 and r.shape == (3,):
+            return _ellipsoid_distance_kernel(np.ascontiguousarray(p), np.ascontiguousarray(r), int(iterations))
+    return _ellipsoid_distance_numpy(p_E, radii, iterations)
+
+
+def _ellipsoid_distance_numpy(p_E: np.ndarray, radii: np.ndarray,
+                              iterations: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ellipsoid_distance` in numpy: the reference of the compiled kernel (and the fallback)."""
     p = np.atleast_2d(np.asarray(p_E, dtype=float))
     a2 = np.asarray(radii, dtype=float) ** 2
     # closest point x = a² p / (a² + t), with t the root of f(t) = Σ a² p² / (a² + t)² − 1 = 0,
@@ -52,6 +72,80 @@ def ellipsoid_distance(p_E: np.ndarray, radii: np.ndarray, iterations: int = 60)
     normal = grad / np.linalg.norm(grad, axis=1, keepdims=True)
     d = np.linalg.norm(p - x, axis=1) * np.where(outside, 1.0, -1.0)
     return d, normal
+
+
+def _ellipsoid_distance_loop(p, radii, iterations):
+    """:func:`_ellipsoid_distance_numpy` point by point (compiled): the same operations in the same order.
+
+    numpy's ``x**2`` is ``x * x``; its sums over the 3 components (``np.sum(axis=1)`` and the
+    ``np.linalg.norm(axis=1)``, which is ``sqrt(add.reduce(x * x))``) add left to right, ((c0 + c1) + c2);
+    ``np.where(f > 0, ...)`` sends NaN to the ``else`` side, as ``if f > 0`` does; the sign is applied by
+    multiplying by ±1.0, as numpy does. ``a2.min()``/``a2.max()`` propagate NaN as numpy's reductions do.
+    Bit for bit for finite inputs; with a NaN or infinite input the NaNs are in the same places, but their
+    sign bits may differ (LLVM may rewrite ``x * ±1.0`` as ``±x``, which is exact for every number but
+    leaves a NaN's sign unspecified).
+    """
+    a20 = radii[0] * radii[0]
+    a21 = radii[1] * radii[1]
+    a22 = radii[2] * radii[2]
+    if a20 != a20 or a21 != a21 or a22 != a22:
+        a2min = a2max = np.nan
+    else:
+        a2min = min(a20, a21, a22)
+        a2max = max(a20, a21, a22)
+    lo_inside = -a2min * (1 - 1e-12)
+    sqrt_a2max = math.sqrt(a2max)
+    n = p.shape[0]
+    d = np.empty(n)
+    normal = np.empty((n, 3))
+    for i in range(n):
+        p0 = p[i, 0]
+        p1 = p[i, 1]
+        p2 = p[i, 2]
+        s0 = p0 * p0
+        s1 = p1 * p1
+        s2 = p2 * p2
+        outside = s0 / a20 + s1 / a21 + s2 / a22 > 1.0
+        if outside:
+            lo = 0.0
+            hi = math.sqrt(s0 + s1 + s2) * sqrt_a2max + a2max
+        else:
+            lo = lo_inside
+            hi = 0.0
+        w0 = a20 * s0  # numpy's a2 * p**2 of every bisection step: the same products, taken once
+        w1 = a21 * s1
+        w2 = a22 * s2
+        for _ in range(iterations):
+            t = 0.5 * (lo + hi)
+            b0 = a20 + t
+            b1 = a21 + t
+            b2 = a22 + t
+            f = w0 / (b0 * b0) + w1 / (b1 * b1) + w2 / (b2 * b2) - 1.0
+            if f > 0:
+                lo = t
+            else:
+                hi = t
+        t = 0.5 * (lo + hi)
+        x0 = a20 * p0 / (a20 + t)
+        x1 = a21 * p1 / (a21 + t)
+        x2 = a22 * p2 / (a22 + t)
+        g0 = x0 / a20
+        g1 = x1 / a21
+        g2 = x2 / a22
+        g = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        normal[i, 0] = g0 / g
+        normal[i, 1] = g1 / g
+        normal[i, 2] = g2 / g
+        e0 = p0 - x0
+        e1 = p1 - x1
+        e2 = p2 - x2
+        d[i] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) * (1.0 if outside else -1.0)
+    return d, normal
+
+
+# as wrap._depth_normal_kernel; error_model="numpy": IEEE division (0/0 = NaN at the centre, as numpy)
+_ellipsoid_distance_kernel = (kernels.numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")(
+    _ellipsoid_distance_loop) if kernels.numba is not None else _ellipsoid_distance_loop)
 
 
 @dataclass(frozen=True)
