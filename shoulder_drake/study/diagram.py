@@ -44,11 +44,13 @@ from shoulder_drake.systems.marker_trajectory_source import MarkerTrajectorySour
 from shoulder_drake.systems.membrane_coupling import MembraneCoupling, coupling_slot_counts
 from shoulder_drake.systems.membrane_muscles import AddMembraneMuscles, MembraneMuscles
 
-#: The settles under the holding activations (:meth:`ScenarioDiagram.create_initial_context`) stop when no
-#: force of the membranes on the bones (each attached node's, each wrap surface's) changed by more than this
-#: over the last SETTLE_CHECK_STEPS steps [N]. Measured (intact, 9 x 17): the first settle reaches it after
-#: ~170 steps, the second after ~50, within ~1.5 mN of the forces after 400 steps, which are up to 69 N
-#: (2e-5 of them); the previous fixed 400 steps added nothing the bones feel.
+#: A force-based stop for the settles under the holding activations (``create_initial_context(
+#: settle_force_tol=...)``): no force of the membranes on the bones (each attached node's, each wrap
+#: surface's) changed by more than this over the last SETTLE_CHECK_STEPS steps [N]. Measured (intact, 9 x 17):
+#: the first settle reaches 1 mN after ~170 steps, the second after ~40, within ~1.5 mN of the forces after
+#: 400 steps (up to 69 N); the `+rev` scenarios' settles mostly run to 400. Not the study's default: on the
+#: default study it moved the mean |JRF| difference of ssp-ssc+rev by 2.7 percentage points, beyond what
+#: rounding alone moves it (1.3; docs/findings.md, "Sensitivity to rounding"), for ~10 s of the study's time.
 SETTLE_FORCE_TOL = 1e-3
 SETTLE_CHECK_STEPS = 10
 
@@ -91,7 +93,7 @@ class ScenarioDiagram:
         """Joint positions at the motion's first frame."""
         return self.motion.paths.q[0]
 
-    def create_initial_context(self, *, iterations: int = 2):
+    def create_initial_context(self, *, iterations: int = 2, settle_force_tol: float | None = None):
         """A diagram context at the motion's first frame, the muscles in equilibrium with the activations
         that hold it.
 
@@ -100,7 +102,9 @@ class ScenarioDiagram:
         (slack ones tighten, fibres straighten over their wrap surfaces) and the bones see forces the
         controller did not plan: measured, a 50-70 ms co-contraction transient at rest (summed
         activation 1 -> 5, GH reaction 0.5 -> 2.8 kN). So: alternate the controller's static solve and
-        settling the membranes under its activations with the bones held (``iterations`` times).
+        settling the membranes under its activations with the bones held (``iterations`` times), 400 steps
+        each, or, with ``settle_force_tol`` [N], until no force of the membranes on the bones changes by more
+        than that over :data:`SETTLE_CHECK_STEPS` steps (faster; see :data:`SETTLE_FORCE_TOL`).
         """
         context = self.diagram.CreateDefaultContext()
         plant = self.model.plant
@@ -115,11 +119,12 @@ class ScenarioDiagram:
         for _ in range(iterations):
             a = self.controller.static_activations(cc)
             state, R_WS, p_WS = self.membranes.current_state(mc)
-            # Until the forces on the bones have settled (SETTLE_FORCE_TOL), at most 0.4 s of membrane time.
-            # The speeds never get below v_tol: a slow creep of the least-stretched membranes (~1e-4 m/s,
-            # overdamped by the 200 1/s mass damping) outlasts it, while the forces are steady.
-            settled, _ = settle(m, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5, check_every=SETTLE_CHECK_STEPS,
-                                forces=lambda s: bone_forces(m, s, R_WS, p_WS, a), force_tol=SETTLE_FORCE_TOL)
+            # 0.4 s of membrane time (or until the forces on the bones have settled). The speeds never get below
+            # v_tol: a slow creep of the least-stretched membranes (~1e-4 m/s, overdamped by the 200 1/s mass
+            # damping) outlasts it, while the forces are steady.
+            watch = (dict(forces=lambda s: bone_forces(m, s, R_WS, p_WS, a), force_tol=settle_force_tol,
+                          check_every=SETTLE_CHECK_STEPS) if settle_force_tol is not None else {})
+            settled, _ = settle(m, state, R_WS, p_WS, a, max_steps=400, v_tol=1e-5, **watch)
             self.membranes.set_membrane_state(mc, settled, activations=a)
         return context
 

@@ -91,3 +91,37 @@ def test_the_shared_passive_settle_is_the_present_segments_settled_alone(reverse
     assert np.abs(settled.x - alone.membranes.x_ref).max() > 1e-3  # it did settle somewhere else
     np.testing.assert_allclose(shared.x, settled.x, rtol=0, atol=1e-12)  # m: rounding at most
     np.testing.assert_allclose(shared.v, settled.v, rtol=0, atol=1e-9)  # m/s
+
+
+def test_the_force_based_settle_stops_early_with_the_same_forces_on_the_bones():
+    """create_initial_context(settle_force_tol=...) settles until the membranes' forces on the bones stop
+    changing: fewer steps than the fixed 2 x 400, the same forces to a few mN."""
+    import numpy as np
+
+    import shoulder_drake.study.diagram as diagram_module
+    from shoulder_drake.muscles.loads import bone_forces
+    from shoulder_drake.study.diagram import SETTLE_FORCE_TOL, build_scenario_diagram
+    from shoulder_drake.study.scenario import Scenario
+
+    sd = build_scenario_diagram(Scenario.from_name("intact", resolution="test"))
+    steps, states = {}, {}
+    settle = diagram_module.settle
+    for label, tol in (("fixed", None), ("force", SETTLE_FORCE_TOL)):
+        counts = []
+
+        def counting(*args, **kwargs):
+            state, n = settle(*args, **kwargs)
+            counts.append(n)
+            return state, n
+
+        diagram_module.settle = counting
+        try:
+            context = sd.create_initial_context(settle_force_tol=tol)
+        finally:
+            diagram_module.settle = settle
+        steps[label] = counts
+        mc = sd.membranes.GetMyContextFromRoot(context)
+        state, R, p = sd.membranes.current_state(mc)
+        states[label] = bone_forces(sd.muscles.membranes, state, R, p, sd.membranes._held_activations(mc))
+    assert steps["fixed"] == [400, 400] and sum(steps["force"]) < 800, steps
+    assert np.abs(states["force"] - states["fixed"]).max() < 0.01
