@@ -10,7 +10,7 @@ plant, the controller's prediction and QP, the joint-load monitor, and the rest 
 C++, logging and Drake's framework). ``--cprofile FILE`` also writes a cProfile of the timed steps.
 
     python benchmarks/bench_step.py [--scenario intact] [--resolution default] [--steps 300] [--warmup 50]
-        [--profile] [--start 0.3]
+        [--profile] [--start 0.3] [--coupling-lines patch] [--explicit]
 
 ``--start`` advances (untimed) to that simulated time first, e.g. into the raise.
 """
@@ -83,10 +83,12 @@ def main(argv=None) -> int:
     parser.add_argument("--cprofile", default=None, help="write a cProfile of the timed steps to this file")
     parser.add_argument("--coupling-lines", default="body", choices=("body", "patch"),
                         help="the plant's coupling constraints: at most six per bone, or one per patch direction")
+    parser.add_argument("--explicit", action="store_true",
+                        help="membranes stepped explicitly over the plant's step (implicit_coupling = false)")
     args = parser.parse_args(argv)
     timer = install_part_timer() if args.profile else None
     scenario = Scenario.from_name(args.scenario, resolution=parse_resolution(args.resolution),
-                                  coupling_lines=args.coupling_lines)
+                                  coupling_lines=args.coupling_lines, implicit_coupling=not args.explicit)
     t0 = time.perf_counter()
     sd = build_scenario_diagram(scenario)
     build_s = time.perf_counter() - t0
