@@ -203,18 +203,45 @@ def plot_scapular_rotation(
     names = study.present(scenarios) if scenarios is not None else study.names
     if not names:
         raise ValueError(f"{study.directory}: none of the scenarios {list(scenarios or [])} is in the study")
+    return _plot_against_flexion(study, names, "scapula_upward_rotation_deg", path, "scapular upward rotation (deg)",
+                                 "Scapular upward rotation (ISB) against flexion")
+
+
+def _plot_against_flexion(study: Study, names: Sequence[str], column: str, path: str | os.PathLike, ylabel: str,
+                          title: str) -> Path:
+    """One logged column against flexion (:func:`flexion_curve`), one line per scenario, ``+rev`` dashed."""
     fig = _new_figure(7.0, 4.5)
     ax = fig.subplots()
     for name in names:
-        x, y = flexion_curve(study[name].timeseries, "scapula_upward_rotation_deg")
+        x, y = flexion_curve(study[name].timeseries, column)
         ax.plot(x, y, color=scenario_color(name, study.names), lw=1.5,
                 ls="--" if study[name].reverse else "-", label=_label(study, name))
     ax.set_xlabel("humerothoracic flexion (deg)")
-    ax.set_ylabel("scapular upward rotation (deg)")
-    ax.set_title("Scapular upward rotation (ISB) against flexion")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(True, lw=0.3, alpha=0.6)
     ax.legend(fontsize=8, ncols=2)
     return write_figure_atomic(fig, path)
+
+
+#: The column of the scapula's tracking springs' total force (``scapula_tracking = "springs"``).
+SPRINGS_COLUMN = "scapula_springs_N"
+
+
+def sprung_scenarios(study: Study) -> list[str]:
+    """The scenarios whose scapula was tracked by springs (their logs have the springs' force)."""
+    return [n for n in study.names if SPRINGS_COLUMN in study[n].timeseries.columns]
+
+
+def plot_scapula_springs(study: Study, path: str | os.PathLike) -> Path:
+    """The tracking springs' total force on the scapula against flexion, per sprung scenario (a non-muscle
+    load on the scapula: what the muscles did not do to follow the scapular targets); ``+rev`` dashed."""
+    names = sprung_scenarios(study)
+    if not names:
+        raise ValueError(f"{study.directory}: no scenario has the column '{SPRINGS_COLUMN}' "
+                         "(scapula_tracking = \"springs\")")
+    return _plot_against_flexion(study, names, SPRINGS_COLUMN, path, "springs' total force on the scapula (N)",
+                                 "Scapular tracking springs: non-muscle load on the scapula")
 
 
 def plot_rom(rom: pd.DataFrame, path: str | os.PathLike) -> Path:

@@ -30,7 +30,8 @@ class Log:
 
     Attributes:
         name: the log's name (a key of ``ScenarioDiagram.logs``).
-        system: which of the scenario's systems has the port: "monitor", "controller" or "targets".
+        system: which of the scenario's systems has the port: "monitor", "controller", "targets" or
+            "springs".
         port: the output port's name.
         when: the scenario setting that switches the log on (a dotted attribute path, e.g.
             "controller.stability_constraint"), or None: always.
@@ -63,6 +64,7 @@ LOGS: tuple[Log, ...] = (
     Log("solve_time", "controller", "solve_time"),
     Log("solver_status", "controller", "solver_status"),
     Log("predicted_jrf_G", "controller", "predicted_jrf_G", when="controller.stability_constraint"),
+    Log("scapula_springs", "springs", "forces", when="controller.scapula_springs"),
 )
 
 
@@ -120,6 +122,14 @@ def _scalar(column: str, log: str, scale: float | str = 1.0) -> Callable[[Sample
     return make
 
 
+def _springs(s: Sample) -> dict:
+    f = s.means["scapula_springs"].reshape(-1, 3, s.means["scapula_springs"].shape[-1])  # (n, 3, samples)
+    total = f.sum(axis=0)
+    return {"scapula_springs_x_N": total[0], "scapula_springs_y_N": total[1], "scapula_springs_z_N": total[2],
+            "scapula_springs_N": np.linalg.norm(total, axis=0),
+            "scapula_springs_max_N": np.linalg.norm(f, axis=1).max(axis=0)}
+
+
 def _per(pattern: str, names: Sequence[str], rows: np.ndarray, scale: float = 1.0) -> dict:
     return {pattern.format(segment=n, landmark=n): rows[k] * scale for k, n in enumerate(names)}
 
@@ -162,6 +172,13 @@ OUTPUTS: tuple[Output, ...] = (
             Column("predicted_jrf_y_N", "N", "the same, y"),
             Column("predicted_jrf_z_N", "N", "the same, z")), ("predicted_jrf_G",),
            lambda s: {f"predicted_jrf_{c}_N": s.means["predicted_jrf_G"][k] for k, c in enumerate("xyz")}),
+    Output((Column("scapula_springs_x_N", "N", "with scapula_tracking = \"springs\": the tracking springs' "
+                                                "total force on the scapula, world x (anterior)"),
+            Column("scapula_springs_y_N", "N", "the same, y (superior)"),
+            Column("scapula_springs_z_N", "N", "the same, z (lateral)"),
+            Column("scapula_springs_N", "N", "its magnitude (a non-muscle load on the scapula)"),
+            Column("scapula_springs_max_N", "N", "the largest force of one scapular landmark's spring")),
+           ("scapula_springs",), _springs),
 )
 
 

@@ -26,9 +26,11 @@ from shoulder_drake.analysis.figures import (
     native_scenarios,
     plot_reverse,
     plot_rom,
+    plot_scapula_springs,
     plot_scapular_rotation,
     plot_tears,
     reverse_scenarios,
+    sprung_scenarios,
 )
 from shoulder_drake.analysis.rom import DEFAULT_TOLERANCE_DEG
 from shoulder_drake.analysis.study_io import load_study
@@ -39,7 +41,8 @@ __all__ = ["FIGURES_DIR", "FIGURE_FILES", "make_report"]
 FIGURES_DIR = "figures"
 #: The report's figures (key in :func:`make_report`'s result -> file in ``figures/``).
 FIGURE_FILES = {"joint_loads_tears": "joint_loads_tears.png", "joint_loads_reverse": "joint_loads_reverse.png",
-                "scapular_upward_rotation": "scapular_upward_rotation.png", "rom_figure": "rom.png"}
+                "scapular_upward_rotation": "scapular_upward_rotation.png", "rom_figure": "rom.png",
+                "scapula_springs": "scapula_springs.png"}
 
 
 def make_report(
@@ -58,7 +61,8 @@ def make_report(
     Returns:
         name → path of every file written: ``rom``, ``jrf_difference`` (if ``intact`` is present),
         ``joint_loads_tears`` / ``joint_loads_reverse`` (if any of their scenarios is present),
-        ``scapular_upward_rotation``, ``rom_figure``.
+        ``scapular_upward_rotation``, ``rom_figure``, ``scapula_springs`` (if a scenario tracked the scapula
+        by springs).
     """
     study = load_study(study_dir)
     out = Path(out_dir) if out_dir is not None else study.directory
@@ -70,6 +74,8 @@ def make_report(
         written["joint_loads_reverse"] = plot_reverse(study, figures / FIGURE_FILES["joint_loads_reverse"])
     written["scapular_upward_rotation"] = plot_scapular_rotation(
         study, figures / FIGURE_FILES["scapular_upward_rotation"])
+    if sprung_scenarios(study):
+        written["scapula_springs"] = plot_scapula_springs(study, figures / FIGURE_FILES["scapula_springs"])
     written["rom_figure"] = plot_rom(rom_table(study, tolerance_deg=tolerance_deg), figures / FIGURE_FILES["rom_figure"])
     for key, name in FIGURE_FILES.items():  # a figure of an earlier report into this folder must not stay
         if key not in written:

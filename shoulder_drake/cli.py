@@ -74,6 +74,16 @@ def _scenario_settings(args: argparse.Namespace) -> dict:
     return settings
 
 
+def _controller_options(scenario, args: argparse.Namespace):
+    """``scenario`` with the controller options of the command line (its other controller settings kept)."""
+    if getattr(args, "scapula_tracking", None):
+        import dataclasses
+
+        return scenario.replace(controller=dataclasses.replace(scenario.controller,
+                                                               scapula_tracking=args.scapula_tracking))
+    return scenario
+
+
 def study(args: argparse.Namespace) -> int:
     from shoulder_drake.study.runner import run_study
     from shoulder_drake.study.scenario import Scenario, load_scenarios, study_scenarios
@@ -84,6 +94,7 @@ def study(args: argparse.Namespace) -> int:
     else:
         names = args.scenarios.split(",") if args.scenarios else None
         scenarios = [Scenario.from_name(n, **settings) for n in names] if names else study_scenarios(**settings)
+    scenarios = [_controller_options(s, args) for s in scenarios]
     print(f"shoulder-drake study: {len(scenarios)} scenario(s) -> {args.out} ({args.workers} worker(s))", flush=True)
     summary = run_study(scenarios, args.out, workers=args.workers, validate=not args.no_validate)
     failed = [n for n, s in summary["scenarios"].items() if s["status"] != "ok"]
@@ -125,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
         if not Path(args.motion).is_file():
             raise ScenarioError(f"--motion: no file {args.motion}")
         scenario = scenario.replace(motion=Path(args.motion), motion_gaps=args.motion_gaps)
+    scenario = _controller_options(scenario, args)
     summary = run_study([scenario], args.out, workers=1)
     return 0 if summary["scenarios"][scenario.name]["status"] == "ok" else 1
 
@@ -138,7 +150,8 @@ def _validate_into(study_dir) -> int:
     return 0 if report.passed else 1
 
 
-_SCENARIO_OPTIONS = ("resolution", "peak_flexion_deg", "raise_duration_s", "hold_before_s", "muscles")
+_SCENARIO_OPTIONS = ("resolution", "peak_flexion_deg", "raise_duration_s", "hold_before_s", "muscles",
+                     "scapula_tracking")
 
 
 def _intact_log(study_dir: Path) -> Path:
@@ -174,11 +187,13 @@ def validate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not _intact_log(out).is_file():
         print(f"no intact run in {out}: running the intact scenario first", flush=True)
-        run_study([Scenario.from_name("intact", **_scenario_settings(args))], out, workers=1, validate=False)
+        run_study([_controller_options(Scenario.from_name("intact", **_scenario_settings(args)), args)], out,
+                  workers=1, validate=False)
     return _validate_into(out)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from shoulder_drake.control.settings import SCAPULA_TRACKINGS
     from shoulder_drake.motion.trc import GAP_POLICIES
 
     parser = argparse.ArgumentParser(prog="shoulder-drake", description="Musculoskeletal shoulder simulator (Drake).")
@@ -195,6 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="time at rest before the raise (s, default 0.2)")
         p.add_argument("--muscles", default=None,
                        help="muscle data file in place of sdf/muscles.toml (same format; e.g. a sensitivity study)")
+        p.add_argument("--scapula-tracking", dest="scapula_tracking", choices=SCAPULA_TRACKINGS, default=None,
+                       help="'qp' (default): the QP tracks the scapular landmarks; 'springs': springs on the plant "
+                            "pull them to their targets, the muscles free to move the scapula away")
 
     st = sub.add_parser("study", help="run the study's scenarios and write tables, figures and the report")
     st.add_argument("--out", required=True, help="output folder")

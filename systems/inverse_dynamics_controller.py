@@ -18,7 +18,9 @@ Ports:
             ``muscle_basis`` (:class:`~shoulder_drake.muscles.basis.ActivationBasis`),
             ``contact_results`` (``ContactResults`` of the last step; optional),
             ``membrane_coupling`` (:class:`~shoulder_drake.muscles.coupling.CouplingLines` the plant carries as
-            implicit constraints in the coming step; optional).
+            implicit constraints in the coming step; optional),
+            ``applied_spatial_forces`` (``ExternallyAppliedSpatialForce`` list: other known forces the plant
+            gets in the coming step, e.g. :mod:`~shoulder_drake.systems.landmark_springs`; optional).
     outputs ``activations`` (S), ``failures`` (1, count), ``tracking_error`` (L, m), ``solve_time`` (1, s),
             ``solver_status`` (1: 0 solved, 1 failed and kept the last), ``predicted_jrf_G`` (3, N: the
             predicted GH reaction on the glenoid in the glenoid frame, with the stability constraint; NaN
@@ -33,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import SceneGraph
-from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ZeroOrderHold
@@ -157,6 +159,8 @@ class InverseDynamicsController(LeafSystem):
         self._contact_port = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
         self._coupling_port = self.DeclareAbstractInputPort("membrane_coupling",
                                                             AbstractValue.Make(CouplingLines.empty()))
+        self._applied_port = self.DeclareAbstractInputPort(
+            "applied_spatial_forces", AbstractValue.Make([ExternallyAppliedSpatialForce()]))
         self._state_index = self.DeclareDiscreteState(self._layout.initial())
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         # Start from the activations that hold the initial state (not from zero: with the activation
@@ -258,7 +262,8 @@ class InverseDynamicsController(LeafSystem):
             raise ValueError(f"muscle basis segments {basis.segment_names} differ from the controller's {self._segments}")
         lines = self._coupling_port.Eval(context) if self._coupling_port.HasValue(context) else None
         contacts = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else None
-        return basis, self._model.predict(v, basis, lines, contacts)
+        applied = self._applied_port.Eval(context) if self._applied_port.HasValue(context) else None
+        return basis, self._model.predict(v, basis, lines, contacts, applied)
 
     def _landmark_targets(self, context: Context, v: np.ndarray):
         """(p_target, p_now, Jacobians, v*): the landmarks' targets and positions (L, 3) [m], their (3, nv)
@@ -304,7 +309,7 @@ def AddInverseDynamicsController(builder, plant: MultibodyPlant, landmark_frames
                                  target_accelerations_port=None, settings: ControllerSettings | None = None,
                                  stability: GlenoidStability | None = None, coupling_port=None, ligaments=None,
                                  scene_graph: SceneGraph | None = None, name: str = "controller",
-                                 max_isometric_forces=None) -> InverseDynamicsController:
+                                 max_isometric_forces=None, applied_forces_port=None) -> InverseDynamicsController:
     """Add the controller and wire it: plant state, targets, muscle basis, the last step's contact results
     (through a ZeroOrderHold), and the membranes' ``coupling_port`` if the plant carries them.
 
@@ -313,6 +318,8 @@ def AddInverseDynamicsController(builder, plant: MultibodyPlant, landmark_frames
         scene_graph: the plant's scene graph (default: the builder's SceneGraph), whose proximity
             properties give the contacts' stiffness and dissipation.
         max_isometric_forces: (S,) the segments' strengths (N), for the default effort weighting.
+        applied_forces_port: an ``ExternallyAppliedSpatialForce`` list output the plant also gets (besides
+            the muscles'), for the prediction.
 
     Returns the controller; connect its ``activations`` output to the muscles.
     """
@@ -334,6 +341,8 @@ def AddInverseDynamicsController(builder, plant: MultibodyPlant, landmark_frames
     builder.Connect(muscle_basis_port, controller.GetInputPort("muscle_basis"))
     if coupling_port is not None:
         builder.Connect(coupling_port, controller.GetInputPort("membrane_coupling"))
+    if applied_forces_port is not None:
+        builder.Connect(applied_forces_port, controller.GetInputPort("applied_spatial_forces"))
     hold = builder.AddSystem(ZeroOrderHold(plant.time_step(), AbstractValue.Make(ContactResults())))
     hold.set_name(f"{name}_contact_hold")
     builder.Connect(plant.get_contact_results_output_port(), hold.get_input_port())

@@ -312,7 +312,8 @@ def _sum_rows(index: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
 
 def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "membrane_muscles",
                        settle_initial: bool = True, initial_positions: np.ndarray | None = None,
-                       initial_state: MembraneState | None = None, coupling_lines: str = "body") -> MembraneMuscles:
+                       initial_state: MembraneState | None = None, coupling_lines: str = "body",
+                       connect_forces: bool = True) -> MembraneMuscles:
     """Add :class:`MembraneMuscles` for ``model`` and wire it to the plant (the plant's state in, spatial
     forces out). Connect ``activations`` yourself (e.g. from the controller); for the implicit coupling,
     simulate with :meth:`shoulder_drake.systems.membrane_coupling.MembraneCoupling.monitor`.
@@ -329,6 +330,9 @@ def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "
             :func:`shoulder_drake.study.preparation.prepare`); replaces ``settle_initial``.
         coupling_lines: as for :class:`MembraneMuscles` (the plant's coupling slots must be counted the same
             way: :func:`shoulder_drake.systems.membrane_coupling.coupling_slot_counts`).
+        connect_forces: connect ``spatial_forces`` to the plant's ``applied_spatial_force`` input (False: the
+            caller sums them with other forces, e.g.
+            :func:`shoulder_drake.systems.landmark_springs.AddSpatialForceSum`).
     """
     plant = model.plant
     initial = initial_state
@@ -338,5 +342,6 @@ def AddMembraneMuscles(builder, model, muscles: MuscleAssembly, *, name: str = "
                                                coupling_lines=coupling_lines))
     system.set_name(name)
     builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
-    builder.Connect(system.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
+    if connect_forces:
+        builder.Connect(system.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     return system

@@ -173,9 +173,10 @@ class PlantStepModel:
         return self._contact_parameters[key]
 
     def predict(self, v: np.ndarray, basis: ActivationBasis, lines: CouplingLines | None = None,
-                contacts: ContactResults | None = None) -> StepPrediction:
+                contacts: ContactResults | None = None, applied=None) -> StepPrediction:
         """v⁺ = v0 + P a at the state last set (:meth:`set_state`), with the muscle ``basis``, the
-        membranes' coupling ``lines`` and the last step's ``contacts`` implicit as in SAP."""
+        membranes' coupling ``lines`` and the last step's ``contacts`` implicit as in SAP, and ``applied``
+        (a list of ``ExternallyAppliedSpatialForce``, e.g. tracking springs) as known forces."""
         plant, pc, h = self.plant, self.context, self.h
         world = plant.world_frame()
         M = plant.CalcMassMatrix(pc)
@@ -187,6 +188,10 @@ class PlantStepModel:
             J = plant.CalcJacobianSpatialVelocity(pc, _KV, frame, np.zeros(3), world, world)
             tau += J.T @ basis.passive_F_Bo_W[k]
             B += J.T @ basis.active_F_Bo_W[:, k, :].T
+        for F in applied or ():
+            frame = plant.get_body(F.body_index).body_frame()
+            J = plant.CalcJacobianSpatialVelocity(pc, _KV, frame, F.p_BoBq_B, world, world)
+            tau += J.T @ F.F_Bq_W.get_coeffs()
         rows, gains = [], []
         for lig in self.ligaments:  # compliant distance constraints, implicit like SAP
             fA, fB = plant.get_body(lig.bodyA()).body_frame(), plant.get_body(lig.bodyB()).body_frame()

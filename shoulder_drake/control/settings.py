@@ -23,6 +23,8 @@ EFFORT_WEIGHTINGS = ("max_isometric_force", "uniform")
 #: default w_a keeps the meaning it was chosen with (docs/findings.md, "controller").
 EFFORT_FORCE_UNIT = 1000.0
 SOLVERS = ("osqp", "clarabel")
+#: How the scapula follows its landmarks' targets (``scapula_tracking``).
+SCAPULA_TRACKINGS = ("qp", "springs")
 
 
 @dataclass
@@ -64,6 +66,13 @@ class ControllerSettings:
         solver: "osqp" or "clarabel" (never the automatic choice).
         control_period: s; None = the plant's time step.
         stability_constraint: keep the predicted GH reaction inside the glenoid cone (off in the study).
+        scapula_tracking: "qp" (default): the scapular landmarks are terms of the QP's tracking objective
+            (weight ``body_weights["scapula"]``), so the activations are chosen to make the scapula follow.
+            "springs": as the study did, each scapular landmark is joined to its target by a zero-length
+            spring with damper acting on the plant (:mod:`shoulder_drake.control.springs`; their stiffness
+            from the scapula's mass and the PD law's ``pd_frequency_hz`` and ``pd_damping_ratio``), and the
+            QP does not track the scapula: the muscles may move it away from its targets where that is
+            cheaper, against the springs' force, a non-muscle load on the scapula that is logged.
     """
 
     landmark_weights: dict[str, float] = field(default_factory=dict)
@@ -83,6 +92,7 @@ class ControllerSettings:
     solver: str = "clarabel"
     control_period: float | None = None
     stability_constraint: bool = False
+    scapula_tracking: str = "qp"
 
     def __post_init__(self) -> None:
         if self.tracking not in TRACKING_LAWS:
@@ -90,6 +100,9 @@ class ControllerSettings:
         if self.effort_weighting not in EFFORT_WEIGHTINGS:
             raise ValueError(f"controller setting 'effort_weighting' must be one of {', '.join(EFFORT_WEIGHTINGS)}, "
                              f"got {self.effort_weighting!r}")
+        if self.scapula_tracking not in SCAPULA_TRACKINGS:
+            raise ValueError(f"controller setting 'scapula_tracking' must be 'qp' or 'springs', "
+                             f"got {self.scapula_tracking!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"controller setting 'solver' must be 'osqp' or 'clarabel', got {self.solver!r}")
         for name in ("chase_time", "pd_frequency_hz", "pd_damping_ratio", "pd_max_position_error",
@@ -112,10 +125,18 @@ class ControllerSettings:
         return F / EFFORT_FORCE_UNIT
 
     def landmark_weight(self, name: str, body_name: str) -> float:
-        """The tracking weight of landmark ``name`` on body ``body_name``."""
+        """The tracking weight of landmark ``name`` on body ``body_name`` (0 for the scapula's with
+        ``scapula_tracking = "springs"``: the springs track it)."""
+        if self.scapula_springs and body_name == "scapula":
+            return 0.0
         if name in self.landmark_weights:
             return float(self.landmark_weights[name])
         return float(self.body_weights.get(body_name, 1.0))
+
+    @property
+    def scapula_springs(self) -> bool:
+        """Whether springs on the plant track the scapula (``scapula_tracking = "springs"``)."""
+        return self.scapula_tracking == "springs"
 
     @property
     def rate_bounded(self) -> bool:

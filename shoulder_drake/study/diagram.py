@@ -4,6 +4,8 @@
         MarkerTrajectorySource -> InverseDynamicsController -> activations -> MembraneMuscles
         (plant state in, spatial forces out) -> MultibodyPlant -> reaction forces -> JointLoadMonitor
         -> loggers
+        (with ``scapula_tracking = "springs"``: MarkerTrajectorySource -> LandmarkSprings -> spatial forces
+        -> MultibodyPlant, beside the muscles', and -> InverseDynamicsController's prediction)
     and, between the plant's steps (the simulator's monitor, :meth:`ScenarioDiagram.create_simulator`):
         MembraneMuscles coupling lines -> the plant's coupling constraints (implicit membrane stiffness)
         -> the loggers' forced publish
@@ -29,6 +31,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, Trig
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from shoulder_drake.analysis.outputs import LOGS
+from shoulder_drake.control.springs import spring_parameters
 from shoulder_drake.control.stability import GlenoidStability
 from shoulder_drake.motion.targets import TargetMotion
 from shoulder_drake.muscles.assembly import MuscleAssembly, assemble_muscles
@@ -40,6 +43,7 @@ from shoulder_drake.study.preparation import Preparation, preparation_key, prepa
 from shoulder_drake.study.scenario import Scenario
 from shoulder_drake.systems.inverse_dynamics_controller import AddInverseDynamicsController, InverseDynamicsController
 from shoulder_drake.systems.joint_load_monitor import AddJointLoadMonitor, JointLoadMonitor
+from shoulder_drake.systems.landmark_springs import AddLandmarkSprings, AddSpatialForceSum, LandmarkSprings
 from shoulder_drake.systems.marker_trajectory_source import MarkerTrajectorySource
 from shoulder_drake.systems.membrane_coupling import MembraneCoupling, coupling_slot_counts
 from shoulder_drake.systems.membrane_muscles import AddMembraneMuscles, MembraneMuscles
@@ -70,6 +74,8 @@ class ScenarioDiagram:
         landmark_names: the tracked landmarks, in the controller's order.
         coupling: writes the membranes' implicit stiffness lines into the plant before each step (None
             without ``scenario.implicit_coupling``); :meth:`create_simulator` installs it.
+        springs: the scapula's tracking springs (None unless ``scenario.controller.scapula_tracking`` is
+            "springs").
     """
 
     scenario: Scenario
@@ -84,6 +90,7 @@ class ScenarioDiagram:
     logs: dict[str, VectorLogSink]
     landmark_names: tuple[str, ...]
     coupling: MembraneCoupling | None = None
+    springs: LandmarkSprings | None = None
 
     @property
     def end_time(self) -> float:
@@ -187,15 +194,27 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
                         coupling_slots=slots)
     if not scenario.implicit_coupling:
         muscles = assemble_muscles(model, **assembly)
+    springs_on = scenario.controller.scapula_springs
     membranes = AddMembraneMuscles(builder, model, muscles, initial_positions=motion.paths.q[0],
                                    initial_state=join_segment_states(muscles.membranes,
                                                                      preparation.initial_segments),
-                                   coupling_lines=scenario.coupling_lines)
+                                   coupling_lines=scenario.coupling_lines, connect_forces=not springs_on)
     coupling = (MembraneCoupling(model.plant, model.coupling_slots, model.bodies["thorax"])
                 if scenario.implicit_coupling else None)
     names = tuple(n for n, f in model.landmark_frames.items() if f.body().name() != "thorax")
     source = builder.AddSystem(MarkerTrajectorySource(motion.times, motion.landmarks, motion.flexion, names=names))
     source.set_name("targets")
+    springs = None
+    if springs_on:  # the scapula tracked by springs on the plant (ControllerSettings.scapula_tracking)
+        sprung = tuple(n for n in names if model.landmark_frames[n].body().name() == "scapula")
+        k, c = spring_parameters(model.bodies["scapula"].default_mass(), len(sprung),
+                                 scenario.controller.pd_frequency_hz, scenario.controller.pd_damping_ratio)
+        springs = AddLandmarkSprings(builder, model.plant, {n: model.landmark_frames[n] for n in names}, sprung,
+                                     stiffness=k, damping=c,
+                                     target_positions_port=source.GetOutputPort("target_positions"),
+                                     target_velocities_port=source.GetOutputPort("target_velocities"))
+        AddSpatialForceSum(builder, model.plant, [membranes.GetOutputPort("spatial_forces"),
+                                                  springs.GetOutputPort("spatial_forces")])
     controller = AddInverseDynamicsController(
         builder, model.plant, {n: model.landmark_frames[n] for n in names}, muscles.segment_names,
         target_positions_port=source.GetOutputPort("target_positions"),
@@ -207,13 +226,14 @@ def build_scenario_diagram(scenario: Scenario, *, motion: TargetMotion | None = 
         coupling_port=membranes.GetOutputPort("coupling_lines") if coupling is not None else None,
         ligaments=list(model.ligaments.values()), scene_graph=model.scene_graph,
         max_isometric_forces=muscles.max_isometric_forces,
+        applied_forces_port=springs.GetOutputPort("spatial_forces") if springs is not None else None,
     )
     builder.Connect(controller.GetOutputPort("activations"), membranes.GetInputPort("activations"))
     monitor = AddJointLoadMonitor(builder, model)
-    systems = {"monitor": monitor, "controller": controller, "targets": source}
+    systems = {"monitor": monitor, "controller": controller, "targets": source, "springs": springs}
     ports = {log.name: systems[log.system].GetOutputPort(log.port) for log in LOGS if log.active(scenario)}
     logs = {name: LogVectorOutput(port, builder, {TriggerType.kForced}) for name, port in ports.items()}
     diagram = builder.Build()
     diagram.set_name(f"shoulder scenario {scenario.name}")
     return ScenarioDiagram(scenario, model, motion, muscles, diagram, membranes, controller, source, monitor,
-                           logs, names, coupling)
+                           logs, names, coupling, springs)

@@ -35,20 +35,26 @@ def test_every_output_names_logged_ports():
         assert set(out.logs) <= logs, out.columns[0].name
 
 
-@pytest.mark.parametrize("stability", [False, True], ids=["study", "stability-constraint"])
-def test_a_short_run_writes_exactly_the_tables_columns(stability):
-    """The loggers come from LOGS (the stability constraint's predicted reaction only with it on) and the
-    columns from OUTPUTS, expanded per segment and landmark, in order."""
+@pytest.mark.parametrize("stability, scapula", [(False, "qp"), (True, "qp"), (False, "springs")],
+                         ids=["study", "stability-constraint", "scapula-springs"])
+def test_a_short_run_writes_exactly_the_tables_columns(stability, scapula):
+    """The loggers come from LOGS (the stability constraint's predicted reaction only with it on, the
+    scapula's springs only with them) and the columns from OUTPUTS, expanded per segment and landmark, in
+    order."""
     scenario = Scenario.from_name("intact", resolution="test", hold_before_s=0.03, raise_duration_s=0.02,
-                                  peak_flexion_deg=20.0, controller=ControllerSettings(stability_constraint=stability))
+                                  peak_flexion_deg=20.0, controller=ControllerSettings(
+                                      stability_constraint=stability, scapula_tracking=scapula))
     sd = build_scenario_diagram(scenario)
     assert ("predicted_jrf_G" in sd.logs) == stability
+    assert ("scapula_springs" in sd.logs) == (scapula == "springs")
     context, error, _, _ = simulate_scenario(sd)
     assert error is None, error
     table = _timeseries(sd, context)
     expected = []
     for name in outputs.column_names():
         if name.startswith("predicted_") and not stability:
+            continue
+        if name.startswith("scapula_springs") and scapula != "springs":
             continue
         if "{segment}" in name:
             expected += [name.format(segment=s) for s in sd.muscles.segment_names]

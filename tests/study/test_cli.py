@@ -106,3 +106,19 @@ def test_command_line_exit_code(workdir):
     assert "--study resluts: no such folder" in done.stderr
     assert done.stdout == ""
     assert _tree(workdir) == []
+
+
+def test_scapula_tracking_option_keeps_the_scenario_files_controller_settings(tmp_path):
+    from shoulder_drake.cli import _controller_options, build_parser
+    from shoulder_drake.study.scenario import load_scenarios
+
+    f = tmp_path / "s.toml"
+    f.write_text('[[scenario]]\nname = "x"\n[scenario.controller]\nactivation_weight = 2e-3\n')
+    (scenario,) = load_scenarios(f)
+    args = build_parser().parse_args(["run", "x", "--out", str(tmp_path), "--scapula-tracking", "springs"])
+    changed = _controller_options(scenario, args)
+    assert changed.controller.scapula_tracking == "springs" and changed.controller.activation_weight == 2e-3
+    plain = build_parser().parse_args(["run", "x", "--out", str(tmp_path)])
+    assert _controller_options(scenario, plain) is scenario
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["study", "--out", str(tmp_path), "--scapula-tracking", "spring"])
