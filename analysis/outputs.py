@@ -64,6 +64,7 @@ LOGS: tuple[Log, ...] = (
     Log("solve_time", "controller", "solve_time"),
     Log("solver_status", "controller", "solver_status"),
     Log("predicted_jrf_G", "controller", "predicted_jrf_G", when="controller.stability_constraint"),
+    Log("stability_infeasible", "controller", "stability_infeasible", when="controller.stability_constraint"),
     Log("scapula_springs", "springs", "forces", when="controller.scapula_springs"),
 )
 
@@ -172,6 +173,10 @@ OUTPUTS: tuple[Output, ...] = (
             Column("predicted_jrf_y_N", "N", "the same, y"),
             Column("predicted_jrf_z_N", "N", "the same, z")), ("predicted_jrf_G",),
            lambda s: {f"predicted_jrf_{c}_N": s.means["predicted_jrf_G"][k] for k, c in enumerate("xyz")}),
+    Output((Column("stability_infeasible_fraction", "-", "with the stability constraint: fraction of the period's "
+                                                          "steps at which no activation met it (solved without "
+                                                          "it)"),), ("stability_infeasible",),
+           _scalar("stability_infeasible_fraction", "stability_infeasible")),
     Output((Column("scapula_springs_x_N", "N", "with scapula_tracking = \"springs\": the tracking springs' "
                                                 "total force on the scapula, world x (anterior)"),
             Column("scapula_springs_y_N", "N", "the same, y (superior)"),

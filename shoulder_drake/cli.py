@@ -76,12 +76,14 @@ def _scenario_settings(args: argparse.Namespace) -> dict:
 
 def _controller_options(scenario, args: argparse.Namespace):
     """``scenario`` with the controller options of the command line (its other controller settings kept)."""
-    if getattr(args, "scapula_tracking", None):
-        import dataclasses
+    import dataclasses
 
-        return scenario.replace(controller=dataclasses.replace(scenario.controller,
-                                                               scapula_tracking=args.scapula_tracking))
-    return scenario
+    changes = {}
+    if getattr(args, "scapula_tracking", None):
+        changes["scapula_tracking"] = args.scapula_tracking
+    if getattr(args, "gh_stability", False):
+        changes["stability_constraint"] = True
+    return scenario.replace(controller=dataclasses.replace(scenario.controller, **changes)) if changes else scenario
 
 
 def study(args: argparse.Namespace) -> int:
@@ -151,7 +153,7 @@ def _validate_into(study_dir) -> int:
 
 
 _SCENARIO_OPTIONS = ("resolution", "peak_flexion_deg", "raise_duration_s", "hold_before_s", "muscles",
-                     "scapula_tracking")
+                     "scapula_tracking", "gh_stability")
 
 
 def _intact_log(study_dir: Path) -> Path:
@@ -213,6 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--scapula-tracking", dest="scapula_tracking", choices=SCAPULA_TRACKINGS, default=None,
                        help="'qp' (default): the QP tracks the scapular landmarks; 'springs': springs on the plant "
                             "pull them to their targets, the muscles free to move the scapula away")
+        p.add_argument("--gh-stability", dest="gh_stability", action="store_true", default=None,
+                       help="the controller keeps the GH reaction inside the glenoid (its stability cone)")
 
     st = sub.add_parser("study", help="run the study's scenarios and write tables, figures and the report")
     st.add_argument("--out", required=True, help="output folder")

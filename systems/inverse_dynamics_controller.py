@@ -22,7 +22,9 @@ Ports:
             ``applied_spatial_forces`` (``ExternallyAppliedSpatialForce`` list: other known forces the plant
             gets in the coming step, e.g. :mod:`~shoulder_drake.systems.landmark_springs`; optional).
     outputs ``activations`` (S), ``failures`` (1, count), ``tracking_error`` (L, m), ``solve_time`` (1, s),
-            ``solver_status`` (1: 0 solved, 1 failed and kept the last), ``predicted_jrf_G`` (3, N: the
+            ``solver_status`` (1: 0 solved, 1 failed and kept the last), ``stability_infeasible`` (1: 1 where
+            the stability constraint is on and no activation met it, so the step was solved without it),
+            ``predicted_jrf_G`` (3, N: the
             predicted GH reaction on the glenoid in the glenoid frame, with the stability constraint; NaN
             without), ``predicted_velocities`` (nv: the v⁺ the QP's solution predicts; NaN between control
             instants and after the initial static solve).
@@ -61,6 +63,7 @@ class ControlResult:
     jrf_G: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     time: float = -np.inf
     predicted_v: np.ndarray | None = None  # the predicted next generalized velocities (diagnostics)
+    cone_infeasible: bool = False  # no activation met the stability cone: solved without it
 
 
 @dataclass(frozen=True)
@@ -83,14 +86,15 @@ class OneStepPrediction:
 
 class _Stored:
     """Layout of the discrete state: activations (S), failures, solve time, status, stamp, tracking error (L),
-    predicted reaction (3)."""
+    predicted reaction (3), the stability cone's infeasibility."""
 
     def __init__(self, S: int, L: int) -> None:
         self.a = slice(0, S)
         self.failures, self.solve_time, self.status, self.stamp = S, S + 1, S + 2, S + 3
         self.error = slice(S + 4, S + 4 + L)
         self.jrf = slice(S + 4 + L, S + 7 + L)
-        self.size = S + 7 + L
+        self.infeasible = S + 7 + L
+        self.size = S + 8 + L
 
     def initial(self) -> np.ndarray:
         x = np.zeros(self.size)
@@ -103,6 +107,7 @@ class _Stored:
         x[self.failures], x[self.solve_time], x[self.status], x[self.stamp] = failures, r.solve_time, r.failed, t
         x[self.error] = r.tracking_error
         x[self.jrf] = r.jrf_G
+        x[self.infeasible] = r.cone_infeasible
         return x
 
 
@@ -142,8 +147,10 @@ class InverseDynamicsController(LeafSystem):
         self._period = s.control_period or self._h
         self._weights = np.array([s.landmark_weight(n, f.body().name()) for n, f in self._frames.items()])
         self._landmarks = LandmarkKinematics(plant, list(self._frames.values()))
-        self._reaction = JointReactionPrediction(self._model, stability) if s.stability_constraint else None
+        self._reaction = (JointReactionPrediction(self._model, stability, s.stability_margin_m)
+                          if s.stability_constraint else None)
         self._qp = ActivationQP(len(self._segments), s.solver)
+        self._qp_free: ActivationQP | None = None  # the same QP without the stability cone (its fallback)
         self._memo = None
         #: the ZeroOrderHold feeding ``contact_results``, set by :func:`AddInverseDynamicsController`
         self.contact_hold: ZeroOrderHold | None = None
@@ -174,6 +181,8 @@ class InverseDynamicsController(LeafSystem):
         self.DeclareVectorOutputPort("tracking_error", L, lambda c, o: o.SetFromVector(self._result(c).tracking_error))
         self.DeclareVectorOutputPort("solve_time", 1, lambda c, o: o.SetFromVector([self._result(c).solve_time]))
         self.DeclareVectorOutputPort("solver_status", 1, lambda c, o: o.SetFromVector([float(self._result(c).failed)]))
+        self.DeclareVectorOutputPort("stability_infeasible", 1, lambda c, o: o.SetFromVector(
+            [float(self._result(c).cone_infeasible)]))
         self.DeclareVectorOutputPort("predicted_jrf_G", 3, lambda c, o: o.SetFromVector(self._result(c).jrf_G))
         self.DeclareVectorOutputPort("predicted_velocities", nv, self._calc_predicted_velocities)
 
@@ -202,7 +211,8 @@ class InverseDynamicsController(LeafSystem):
             solved = self._memo[1] if self._memo is not None and self._memo[1].time == stamp else None
             value.set_value(ControlResult(a_prev, bool(stored[lay.status]), float(stored[lay.solve_time]),
                                           stored[lay.error].copy(), stored[lay.jrf].copy(), stamp,
-                                          solved.predicted_v if solved is not None and t == stamp else None))
+                                          solved.predicted_v if solved is not None and t == stamp else None,
+                                          bool(stored[lay.infeasible])))
             return
         # Drake invalidates this cache when the simulator re-sets the time between a step's publish and its
         # discrete update (same time, same state): solve once per state and time.
@@ -260,10 +270,13 @@ class InverseDynamicsController(LeafSystem):
         basis: ActivationBasis = self._basis_port.Eval(context)
         if basis.segment_names != self._segments:
             raise ValueError(f"muscle basis segments {basis.segment_names} differ from the controller's {self._segments}")
-        lines = self._coupling_port.Eval(context) if self._coupling_port.HasValue(context) else None
+        lines = self._lines(context)
         contacts = self._contact_port.Eval(context) if self._contact_port.HasValue(context) else None
         applied = self._applied_port.Eval(context) if self._applied_port.HasValue(context) else None
         return basis, self._model.predict(v, basis, lines, contacts, applied)
+
+    def _lines(self, context: Context) -> CouplingLines | None:
+        return self._coupling_port.Eval(context) if self._coupling_port.HasValue(context) else None
 
     def _landmark_targets(self, context: Context, v: np.ndarray):
         """(p_target, p_now, Jacobians, v*): the landmarks' targets and positions (L, 3) [m], their (3, nv)
@@ -293,15 +306,23 @@ class InverseDynamicsController(LeafSystem):
             lower, upper = np.zeros(len(a_prev)), np.ones(len(a_prev))
         A = lb = None
         if self._reaction is not None:
-            c0, C1 = self._reaction.affine(basis, step)
+            c0, C1 = self._reaction.affine(basis, step, self._lines(context))
             N = self._reaction.cone()
             A, lb = N @ C1, -N @ c0
         a, solve_time = self._qp.solve(H, g, lower, upper, A, lb)
+        infeasible = A is not None and (a is None or not np.all(np.isfinite(a)))
+        if infeasible:
+            # no activation within the rate bounds keeps the joint stable over this step: track as the study
+            # does (without the cone) and record it; the reaction then points where it must
+            if self._qp_free is None:
+                self._qp_free = ActivationQP(len(self._segments), s.solver)
+            a, more = self._qp_free.solve(H, g, lower, upper)
+            solve_time += more
         failed = a is None or not np.all(np.isfinite(a))
         a = a_prev if failed else np.clip(a, 0.0, 1.0)
         jrf = c0 + C1 @ a if self._reaction is not None else np.full(3, np.nan)
         return ControlResult(a, failed, solve_time, np.linalg.norm(p_target - p_now, axis=1), jrf, t,
-                             step.v0 + step.P @ a)
+                             step.v0 + step.P @ a, bool(infeasible))
 
 
 def AddInverseDynamicsController(builder, plant: MultibodyPlant, landmark_frames: dict[str, Frame], segment_names,

@@ -66,6 +66,13 @@ class ControllerSettings:
         solver: "osqp" or "clarabel" (never the automatic choice).
         control_period: s; None = the plant's time step.
         stability_constraint: keep the predicted GH reaction inside the glenoid cone (off in the study).
+        stability_margin_m: m; the cone runs through the glenoid outline's convex hull with its edges moved
+            this far inwards. The QP holds the predicted reaction on the cone's boundary where the constraint
+            is active, and the plant's reaction must land inside the (non-convex) outline too: the hull
+            exceeds the outline by up to 0.7 mm (two concave vertices of the default outline,
+            sdf/glenoid_outline.csv), and the prediction misses the plant's reaction by at most 0.8 N of ~1.3 kN
+            (intact, test mesh, measured), i.e. < 0.02 mm at the glenoid plane. 1 mm covers both; it
+            shrinks the 31 × 27 mm glenoid by ~14 % of its area.
         scapula_tracking: "qp" (default): the scapular landmarks are terms of the QP's tracking objective
             (weight ``body_weights["scapula"]``), so the activations are chosen to make the scapula follow.
             "springs": as the study did, each scapular landmark is joined to its target by a zero-length
@@ -92,6 +99,7 @@ class ControllerSettings:
     solver: str = "clarabel"
     control_period: float | None = None
     stability_constraint: bool = False
+    stability_margin_m: float = 1e-3
     scapula_tracking: str = "qp"
 
     def __post_init__(self) -> None:
@@ -111,7 +119,7 @@ class ControllerSettings:
                 raise ValueError(f"controller setting '{name}' must be positive")
         if self.control_period is not None and not self.control_period > 0:
             raise ValueError("controller setting 'control_period' must be positive (or left out: the plant's step)")
-        for name in ("activation_weight", "damping_weight", "velocity_weight"):
+        for name in ("activation_weight", "damping_weight", "velocity_weight", "stability_margin_m"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"controller setting '{name}' must be non-negative")
 

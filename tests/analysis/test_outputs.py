@@ -52,7 +52,7 @@ def test_a_short_run_writes_exactly_the_tables_columns(stability, scapula):
     table = _timeseries(sd, context)
     expected = []
     for name in outputs.column_names():
-        if name.startswith("predicted_") and not stability:
+        if (name.startswith("predicted_") or name.startswith("stability_")) and not stability:
             continue
         if name.startswith("scapula_springs") and scapula != "springs":
             continue

@@ -9,7 +9,7 @@ from shoulder_drake.control import objective
 from shoulder_drake.control.plant_step import velocity_prediction
 from shoulder_drake.control.qp import ActivationQP
 from shoulder_drake.control.settings import ControllerSettings
-from shoulder_drake.control.stability import glenoid_cone_normals
+from shoulder_drake.control.stability import glenoid_cone_normals, inset_hull
 from shoulder_drake.control.tracking import chase_targets, pd_targets, velocity_targets
 from shoulder_drake.skeleton.glenoid import ray_cast_on_glenoid
 
@@ -110,6 +110,22 @@ def test_cone_agrees_with_the_ray_cast():
     np.testing.assert_array_equal(inside_cone, stable)
     with pytest.raises(ValueError):
         glenoid_cone_normals(outline, [-0.01, 0, 0])
+
+
+def test_inset_hull_moves_every_edge_inwards():
+    square = np.array([[0, 0], [0.02, 0], [0.02, 0.02], [0, 0.02], [0.01, 0.005]])  # one point inside
+    np.testing.assert_allclose(inset_hull(square, 0.0), square[:4])
+    inset = inset_hull(square, 0.001)
+    np.testing.assert_allclose(np.sort(inset, axis=0), np.sort(square[:4] * 0.9 + 0.001, axis=0), atol=1e-15)
+    with pytest.raises(ValueError, match="no glenoid area"):
+        inset_hull(square, 0.011)
+    with pytest.raises(ValueError):
+        inset_hull(square, -1e-3)
+    # the cone through the inset admits a ray exactly when it hits the inset polygon
+    H = np.array([0.03, 0.01, 0.01])
+    N = glenoid_cone_normals(square, H, margin=0.001)
+    F = rng.normal(size=(2000, 3)) * [1.0, 0.4, 0.4] - [1.0, 0, 0]
+    np.testing.assert_array_equal(np.all(F @ N.T >= 0, axis=1), ray_cast_on_glenoid(F, H, inset).stable)
 
 
 def _solve_split(weighting, split):

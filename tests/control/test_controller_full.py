@@ -47,24 +47,31 @@ def test_a_tear_still_solves():
     assert logs["solver_status"].data().max() == 0.0  # every QP solved
 
 
-def test_stability_constraint_keeps_the_predicted_jrf_in_the_glenoid():
+def test_stability_constraint_keeps_the_plants_reaction_in_the_glenoid():
+    """The cone constrains the predicted reaction; the plant's own (logged at each step, for the step the
+    controller just solved) must land inside the non-convex outline too: without the cone's 1 mm inset
+    (``stability_margin_m``) 10-17 % of the steps landed just outside (on the test mesh, measured)."""
     from shoulder_drake.skeleton.glenoid import ray_cast_on_glenoid
 
-    scenario = Scenario.from_name("intact", resolution="test", hold_before_s=0.1, raise_duration_s=0.2,
-                                  peak_flexion_deg=25.0, controller=ControllerSettings(stability_constraint=True))
+    scenario = Scenario.from_name("intact", resolution="test", hold_before_s=0.1, raise_duration_s=0.4,
+                                  peak_flexion_deg=60.0, controller=ControllerSettings(stability_constraint=True))
     sd, context, error, logs = run(scenario)
     assert error is None, error
     solved = logs["solver_status"].data()[0] == 0
-    assert solved.mean() > 0.5  # the constraint is feasible most of the time
-    jrf = logs["predicted_jrf_G"].data().T[solved]
+    assert solved.mean() > 0.9  # the constraint is feasible here
+    predicted = logs["predicted_jrf_G"].data().T[solved]
+    actual = logs["jrf_G"].data().T[solved]
     p = logs["p_GoH_G"].data().T[solved]
-    inside = ray_cast_on_glenoid(jrf, p, sd.model.glenoid_outline).stable
-    # the polyhedral cone is built on the outline's convex hull: allow hits in hull-minus-outline slivers
-    from scipy.spatial import ConvexHull
-    hull = np.asarray(sd.model.glenoid_outline)[ConvexHull(sd.model.glenoid_outline).vertices]
-    inside_hull = ray_cast_on_glenoid(jrf, p, hull).stable
-    assert inside_hull.all(), f"{(~inside_hull).sum()} solved steps with the predicted JRF outside the glenoid"
-    assert inside.mean() > 0.9
+    outline = sd.model.glenoid_outline
+    assert np.linalg.norm(predicted - actual, axis=1).max() < 5.0  # N, against reactions of ~1 kN
+    assert ray_cast_on_glenoid(actual, p, outline).stable.all()
+    # the margin is what does it: the same forces tested against the outline moved 1 mm outwards all pass,
+    # and some of them are within 1 mm of the edge (the constraint is active)
+    from shoulder_drake.control.stability import glenoid_cone_normals
+
+    N0 = [glenoid_cone_normals(outline, pk) for pk in p]
+    on_hull = np.array([(N @ f).min() / np.linalg.norm(f) for N, f in zip(N0, actual)])
+    assert on_hull.min() > 0 and (on_hull < 0.05).any()
 
 
 def test_reverse_implant_holds_its_rest_posture():

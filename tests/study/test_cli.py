@@ -122,3 +122,12 @@ def test_scapula_tracking_option_keeps_the_scenario_files_controller_settings(tm
     assert _controller_options(scenario, plain) is scenario
     with pytest.raises(SystemExit):
         build_parser().parse_args(["study", "--out", str(tmp_path), "--scapula-tracking", "spring"])
+
+
+def test_gh_stability_option_turns_the_constraint_on(tmp_path):
+    from shoulder_drake.cli import _controller_options, build_parser
+    from shoulder_drake.study.scenario import Scenario
+
+    args = build_parser().parse_args(["study", "--out", str(tmp_path), "--gh-stability"])
+    s = _controller_options(Scenario.from_name("intact"), args)
+    assert s.controller.stability_constraint and s.controller.scapula_tracking == "qp"
