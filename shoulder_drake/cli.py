@@ -63,7 +63,7 @@ def _scenario_settings(args: argparse.Namespace) -> dict:
     settings = {}
     if getattr(args, "resolution", None):
         settings["resolution"] = parse_resolution(args.resolution)
-    for key in ("peak_flexion_deg", "raise_duration_s", "hold_before_s"):
+    for key in ("peak_flexion_deg", "start_flexion_deg", "raise_duration_s", "hold_before_s"):
         if getattr(args, key, None) is not None:
             settings[key] = getattr(args, key)
     if getattr(args, "muscles", None):
@@ -152,8 +152,8 @@ def _validate_into(study_dir) -> int:
     return 0 if report.passed else 1
 
 
-_SCENARIO_OPTIONS = ("resolution", "peak_flexion_deg", "raise_duration_s", "hold_before_s", "muscles",
-                     "scapula_tracking", "gh_stability")
+_SCENARIO_OPTIONS = ("resolution", "peak_flexion_deg", "start_flexion_deg", "raise_duration_s", "hold_before_s",
+                     "muscles", "scapula_tracking", "gh_stability")
 
 
 def _intact_log(study_dir: Path) -> Path:
@@ -206,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="membrane mesh: 'default', 'test' or NxM (nodes across x along)")
         p.add_argument("--peak-flexion-deg", dest="peak_flexion_deg", type=float, default=None,
                        help="peak of the synthetic flexion (deg, default 150)")
+        p.add_argument("--start-flexion-deg", dest="start_flexion_deg", type=float, default=None,
+                       help="elevation the synthetic flexion starts and holds at (deg; default: the reference "
+                            "model's pose, 17.5; 8.3 = a relaxed arm, FLX01's first frame)")
         p.add_argument("--raise-duration", dest="raise_duration_s", type=float, default=None,
                        help="duration of the synthetic raise (s, default 2.5)")
         p.add_argument("--hold-before", dest="hold_before_s", type=float, default=None,

@@ -180,6 +180,10 @@ class FlexionSpec:
         plane_blend: elevation above rest over which the plane of elevation moves from its rest
             value to the flexion plane; default 30° (see the module docstring).
         rhythm: clavicle and scapula angles against elevation; default Ludewig et al. 2009.
+        start_elevation: humerothoracic elevation the motion starts (and holds) at; None (default): the
+            model's rest elevation (the reference model's default pose). Below the rest elevation the
+            clavicle and scapula follow the rhythm table's increments from rest, continued linearly below
+            its first point (:class:`~shoulder_drake.motion.rhythm.RhythmTable`).
     """
 
     peak_elevation: float = np.radians(150.0)
@@ -188,6 +192,7 @@ class FlexionSpec:
     plane_of_elevation: float = np.radians(90.0)
     plane_blend: float = np.radians(30.0)
     rhythm: RhythmTable = LUDEWIG_2009_FLEXION
+    start_elevation: float | None = None
 
     def __post_init__(self) -> None:
         if not 0 < self.peak_elevation < np.pi:
@@ -196,6 +201,9 @@ class FlexionSpec:
             raise ValueError(f"FlexionSpec: duration must be > 0 s, got {self.duration}")
         if not self.plane_blend > 0:
             raise ValueError(f"FlexionSpec: plane_blend must be > 0 rad, got {self.plane_blend}")
+        if self.start_elevation is not None and not 0 <= self.start_elevation < self.peak_elevation:
+            raise ValueError(f"FlexionSpec: start_elevation must be in [0, peak_elevation) rad, "
+                             f"got {self.start_elevation}")
 
 
 def chain_angles(elevation: np.ndarray, rest: RestSkeleton, spec: FlexionSpec = FlexionSpec()
@@ -217,7 +225,9 @@ def chain_angles(elevation: np.ndarray, rest: RestSkeleton, spec: FlexionSpec = 
     out = {k: r[k] + inc.get(k, np.zeros_like(th)) for k in RHYTHM_ANGLES}
     beta0 = r["ht_plane_of_elevation"]
     twist = beta0 + r["ht_axial_rotation"]
-    w = _smoothstep((th - th0) / spec.plane_blend)
+    # the plane of elevation blends from the motion's start (the rest plane there)
+    th_start = th0 if spec.start_elevation is None else min(th0, spec.start_elevation)
+    w = _smoothstep((th - th_start) / spec.plane_blend)
     beta = beta0 + _wrap(spec.plane_of_elevation - beta0) * w
     out["ht_plane_of_elevation"] = beta
     out["ht_elevation_isb"] = -th
@@ -331,13 +341,13 @@ def synthetic_flexion(time: np.ndarray, rest: RestSkeleton, spec: FlexionSpec = 
         The :class:`SyntheticMotion`.
 
     Raises:
-        ValueError: a peak elevation not above the rest elevation.
+        ValueError: a peak elevation not above the start elevation.
     """
     t = np.atleast_1d(np.asarray(time, dtype=float))
-    th0 = rest.rest_elevation
+    th0 = rest.rest_elevation if spec.start_elevation is None else spec.start_elevation
     if spec.peak_elevation <= th0:
         raise ValueError(f"synthetic_flexion: peak elevation {np.degrees(spec.peak_elevation):.1f}° "
-                         f"is not above the rest elevation {np.degrees(th0):.1f}°")
+                         f"is not above the start elevation {np.degrees(th0):.1f}°")
     th, thd, thdd = minimum_jerk(t, spec.start_time, spec.duration, th0, spec.peak_elevation)
     pose = chain_pose(chain_angles(th, rest, spec), rest)
     hi = chain_pose(chain_angles(th + _DTHETA, rest, spec), rest).landmarks

@@ -27,6 +27,8 @@ The target flexion angle is the humerothoracic elevation (ISB, Wu et al.
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,7 +124,7 @@ def synthetic_target_motion(
     peak = spec.peak_elevation
     notes = []
     for _ in range(3):
-        chain_spec = FlexionSpec(peak, spec.duration, start, spec.plane_of_elevation, spec.plane_blend, spec.rhythm)
+        chain_spec = dataclasses.replace(spec, peak_elevation=peak, start_time=start)
         chain = synthetic_flexion(times, rest, chain_spec)
         paths = feasible_paths(ik, times, chain.landmarks)
         reached = isb.isb_angles(paths.landmarks)["humerothoracic_elevation"].max()
@@ -131,7 +133,8 @@ def synthetic_target_motion(
         peak = peak + (spec.peak_elevation - reached)
     notes.append(f"chain peak {np.degrees(peak):.2f} deg gives the feasible peak "
                  f"{np.degrees(reached):.2f} deg (requested {np.degrees(spec.peak_elevation):.2f})")
-    source = (f"synthetic anterior flexion to {np.degrees(spec.peak_elevation):.0f} deg in {spec.duration:g} s "
+    begin = "" if spec.start_elevation is None else f"from {np.degrees(spec.start_elevation):.1f} deg "
+    source = (f"synthetic anterior flexion {begin}to {np.degrees(spec.peak_elevation):.0f} deg in {spec.duration:g} s "
               f"({spec.rhythm.citation.split(';')[0] if hasattr(spec.rhythm, 'citation') else 'rhythm'})")
     return _finish(paths, source, notes)
 

@@ -107,7 +107,9 @@ def prepare_motion(model, scenario: Scenario) -> TargetMotion:
     """The scenario's feasible targets for ``model`` (:class:`~shoulder_drake.skeleton.model.ShoulderModel`)."""
     if scenario.motion is not None:
         return marker_target_motion(model, scenario.motion, gaps=scenario.motion_gaps)
-    spec = FlexionSpec(peak_elevation=np.radians(scenario.peak_flexion_deg), duration=scenario.raise_duration_s)
+    start = None if scenario.start_flexion_deg is None else np.radians(scenario.start_flexion_deg)
+    spec = FlexionSpec(peak_elevation=np.radians(scenario.peak_flexion_deg), duration=scenario.raise_duration_s,
+                       start_elevation=start)
     return synthetic_target_motion(model, spec, hold_before_s=scenario.hold_before_s, hold_after_s=scenario.hold_after_s)
 
 

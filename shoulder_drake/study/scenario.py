@@ -36,6 +36,11 @@ RESOLUTIONS = {"default": DEFAULT_RESOLUTION, "test": (3, 5)}
 
 
 #: A scenario name is the name of its output folder.
+#: A measured relaxed-arm posture (deg): the humerothoracic elevation (ISB, from the markers) of the first frame
+#: of the Seth et al. 2019 flexion trial FLX01, where the subject stands with the arm still at the side for
+#: 0.87 s before the raise (shoulder_drake.motion.synthetic). ``start_flexion_deg = 8.3`` starts the synthetic
+#: flexion there.
+RELAXED_START_DEG = 8.3
 _NAME = re.compile(r"[A-Za-z0-9_+\-][A-Za-z0-9_+.\-]*")
 
 
@@ -73,6 +78,9 @@ class Scenario:
         motion_gaps: missing marker values in ``motion``: "raise" (an error naming the first),
             "interpolate" (interior gaps linearly in time) or "keep" (:func:`shoulder_drake.motion.trc.read_trc`).
         peak_flexion_deg: peak humerothoracic flexion of the synthetic motion (deg).
+        start_flexion_deg: humerothoracic elevation the synthetic motion starts and holds at (deg); None:
+            the reference model's default pose (17.5°, held actively). :data:`RELAXED_START_DEG` is a
+            measured relaxed posture (the FLX01 trial's first frame).
         raise_duration_s: duration of the synthetic raise (s).
         hold_before_s: time at rest before the raise (s): the controller settles the muscles.
         hold_after_s: time at the peak after the raise (s).
@@ -100,6 +108,7 @@ class Scenario:
     motion: Path | None = None
     motion_gaps: str = "raise"
     peak_flexion_deg: float = 150.0
+    start_flexion_deg: float | None = None
     raise_duration_s: float = 2.5
     hold_before_s: float = 0.2
     hold_after_s: float = 0.0
@@ -134,6 +143,9 @@ class Scenario:
                                 f"got {self.coupling_lines!r}")
         if not 0 < self.peak_flexion_deg < 180:
             raise ScenarioError(f"scenario '{self.name}': field 'peak_flexion_deg' must be in (0, 180)")
+        if self.start_flexion_deg is not None and not 0 <= self.start_flexion_deg < self.peak_flexion_deg:
+            raise ScenarioError(f"scenario '{self.name}': field 'start_flexion_deg' must be in [0, "
+                                f"peak_flexion_deg = {self.peak_flexion_deg:g})")
 
     @property
     def mesh_resolution(self) -> tuple[int, int]:
@@ -224,8 +236,8 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
     elif not isinstance(resolution, str):
         raise ScenarioError(f"{where}: field 'resolution' must be a name ({', '.join(map(repr, RESOLUTIONS))}) or "
                             f"[n_across, n_along] (integers >= 2), got {resolution!r}")
-    for key in ("peak_flexion_deg", "raise_duration_s", "hold_before_s", "hold_after_s", "time_step_s",
-                "log_period_s"):
+    for key in ("peak_flexion_deg", "start_flexion_deg", "raise_duration_s", "hold_before_s", "hold_after_s",
+                "time_step_s", "log_period_s"):
         if key in table:
             if not _is_number(table[key]):
                 raise ScenarioError(f"{where}: field '{key}' must be a number, got {table[key]!r}")

@@ -220,7 +220,7 @@ def test_custom_spec_and_errors(example_rest):
     assert d_up == pytest.approx((motion.elevation[-1] - motion.elevation[0]) / 3)
     # angles the table does not give stay at rest
     assert motion.angles["sc_protraction"][-1] == pytest.approx(motion.angles["sc_protraction"][0])
-    with pytest.raises(ValueError, match="not above the rest elevation"):
+    with pytest.raises(ValueError, match="not above the start elevation"):
         synthetic_flexion(np.zeros(1), example_rest, FlexionSpec(peak_elevation=5 * DEG))
     with pytest.raises(ValueError, match="duration"):
         FlexionSpec(duration=-1.0)
@@ -247,3 +247,26 @@ def test_flx01_raise_duration_quoted_in_the_docs(reference):
     assert rest == pytest.approx(8.3, abs=0.1) and elev[peak] == pytest.approx(152.5, abs=0.1)
     assert start == pytest.approx(0.87, abs=0.01) and lm.time[peak] == pytest.approx(3.31, abs=0.01)
     assert lm.time[peak] - start == pytest.approx(FlexionSpec().duration, abs=0.1)
+
+
+def test_a_relaxed_start_below_the_rest_pose():
+    """``start_elevation`` starts (and holds) the motion there, below the model's rest elevation; the raise
+    then ends at the peak as before, and the plane of elevation blends from the start."""
+    from shoulder_drake.skeleton.isb import isb_angles
+    from shoulder_drake.skeleton.landmarks import example_rest_landmarks
+
+    rest = RestSkeleton.from_landmarks(example_rest_landmarks())
+    start = np.radians(8.3)
+    assert start < rest.rest_elevation
+    spec = FlexionSpec(start_elevation=start, start_time=0.2)
+    motion = synthetic_flexion(np.array([0.0, 0.1, 0.2, 1.45, 2.7]), rest, spec)
+    elevation = isb_angles(motion.landmarks)["humerothoracic_elevation"]
+    np.testing.assert_allclose(elevation[:3], start, atol=1e-9)
+    np.testing.assert_allclose(elevation[-1], np.radians(150.0), atol=1e-9)
+    assert np.all(np.diff(elevation[2:]) > 0)
+    # the rhythm's increments from rest, continued below its first point: the scapula rotates down from rest
+    up_rest = -chain_angles(np.array(rest.rest_elevation), rest, spec)["st_medial_rotation"]
+    up_start = -chain_angles(np.array(start), rest, spec)["st_medial_rotation"]
+    assert up_start < up_rest
+    with pytest.raises(ValueError, match="start_elevation"):
+        FlexionSpec(start_elevation=np.radians(160.0))

@@ -99,3 +99,18 @@ def test_implants_and_weights_as_a_user_means_them(tmp_path):
     f.write_text('[[defaults]]\nresolution = "test"\n[[scenario]]\nname = "x"\n')
     with pytest.raises(ScenarioError, match=r"i.toml: \[defaults\] must be one table"):
         load_scenarios(f)
+
+
+def test_start_flexion_from_a_scenario_file_and_its_errors(tmp_path):
+    from shoulder_drake.study.preparation import preparation_key
+    from shoulder_drake.study.scenario import RELAXED_START_DEG
+
+    f = tmp_path / "s.toml"
+    f.write_text(f'[[scenario]]\nname = "relaxed"\nstart_flexion_deg = {RELAXED_START_DEG}\n')
+    (s,) = load_scenarios(f)
+    assert s.start_flexion_deg == RELAXED_START_DEG
+    assert preparation_key(s) != preparation_key(s.replace(start_flexion_deg=None))  # another motion
+    for bad, match in (("200.0", "start_flexion_deg"), ('"low"', "start_flexion_deg.*number")):
+        f.write_text(f'[[scenario]]\nname = "relaxed"\nstart_flexion_deg = {bad}\n')
+        with pytest.raises(ScenarioError, match=rf"s\.toml.*{match}"):
+            load_scenarios(f)
