@@ -55,6 +55,7 @@ class Log:
 LOGS: tuple[Log, ...] = (
     Log("jrf_G", "monitor", "jrf_G"),
     Log("p_GoH_G", "monitor", "p_GoH_G"),
+    Log("landmarks", "monitor", "landmarks_W"),  # not a column: landmarks.trc (analysis/opensim_files.py)
     Log("flexion", "monitor", "flexion"),
     Log("upward_rotation", "monitor", "scapula_upward_rotation"),
     Log("plane_of_elevation", "monitor", "plane_of_elevation"),

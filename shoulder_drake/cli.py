@@ -194,6 +194,22 @@ def validate(args: argparse.Namespace) -> int:
     return _validate_into(out)
 
 
+def export(args: argparse.Namespace) -> int:
+    from shoulder_drake.analysis.opensim_files import export_scenario
+    from shoulder_drake.analysis.study_io import TIMESERIES_FILE
+
+    root = Path(args.run_dir)
+    if not root.is_dir():
+        raise ValueError(f"{root}: no such folder")
+    folders = [root] if (root / TIMESERIES_FILE).is_file() else sorted(p.parent for p in root.glob(f"*/{TIMESERIES_FILE}"))
+    if not folders:
+        raise ValueError(f"{root}: no scenario run here (no {TIMESERIES_FILE} in it or its subfolders)")
+    for folder in folders:
+        written = export_scenario(folder)
+        print(f"{folder}: {', '.join(p.name for p in written.values())}", flush=True)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from shoulder_drake.control.settings import SCAPULA_TRACKINGS
     from shoulder_drake.motion.trc import GAP_POLICIES
@@ -250,6 +266,11 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default: validation)")
     scenario_options(va)
     va.set_defaults(func=validate)
+
+    ex = sub.add_parser("export", help="write a run's OpenSim files again (kinematics.mot, activations.sto, "
+                                       "joint_reaction.sto) from its timeseries.csv and landmarks.trc")
+    ex.add_argument("run_dir", help="a study folder or one scenario folder")
+    ex.set_defaults(func=export)
 
     info = sub.add_parser("model-info", help="print the model: bodies, masses, joints, landmarks")
     info.add_argument("--reverse", action="store_true", help="with the reverse implant")

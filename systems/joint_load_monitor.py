@@ -13,7 +13,8 @@ poses and reports
 Ports:
     inputs  ``reaction_forces`` (the plant's), ``body_poses`` (the plant's).
     outputs ``jrf_G`` (3, N), ``flexion`` (1, rad), ``plane_of_elevation`` (1, rad), ``scapula_upward_rotation``
-            (1, rad), ``p_GoH_G`` (3, m).
+            (1, rad), ``p_GoH_G`` (3, m), ``landmarks_W`` (3n, m: every model landmark in the world, in the
+            order of :attr:`JointLoadMonitor.landmark_names`).
 """
 
 from __future__ import annotations
@@ -59,7 +60,21 @@ class JointLoadMonitor(LeafSystem):
         self.DeclareVectorOutputPort("plane_of_elevation", 1, lambda c, o: o.SetFromVector([self._angles(c)[2]]))
         self.DeclareVectorOutputPort("scapula_upward_rotation", 1, lambda c, o: o.SetFromVector([self._angles(c)[1]]))
         self.DeclareVectorOutputPort("p_GoH_G", 3, lambda c, o: o.SetFromVector(self._jrf(c)[1]))
+        self.DeclareVectorOutputPort("landmarks_W", 3 * len(self._landmarks), self._calc_landmarks,
+                                     prerequisites_of_calc={self._poses_port.ticket()})
         del plant
+
+    @property
+    def landmark_names(self) -> tuple[str, ...]:
+        """The model's landmarks, in the order of ``landmarks_W``."""
+        return tuple(self._landmarks)
+
+    def _positions(self, context) -> dict[str, np.ndarray]:
+        poses = self._poses_port.Eval(context)
+        return {name: poses[b] @ p for name, (b, p) in self._landmarks.items()}
+
+    def _calc_landmarks(self, context, out) -> None:
+        out.SetFromVector(np.concatenate(list(self._positions(context).values())))
 
     def _jrf(self, context) -> tuple[np.ndarray, np.ndarray]:
         return self._jrf_cache.Eval(context)
@@ -80,9 +95,7 @@ class JointLoadMonitor(LeafSystem):
 
     def _calc_angles(self, context) -> tuple[float, float, float]:
         """(humerothoracic elevation, scapular upward rotation, plane of elevation), rad."""
-        poses = self._poses_port.Eval(context)
-        lm = {name: poses[b] @ p for name, (b, p) in self._landmarks.items()}
-        angles = isb.isb_angles(lm)
+        angles = isb.isb_angles(self._positions(context))
         return (float(angles["humerothoracic_elevation"]), float(angles["scapular_upward_rotation"]),
                 float(angles["ht_plane_of_elevation"]))
 

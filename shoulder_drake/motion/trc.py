@@ -381,25 +381,24 @@ def read_trc(path: str | os.PathLike, *, gaps: GapPolicy = "raise") -> MarkerTra
     return MarkerTrajectory(time, tuple(names), positions, rate, str(path), notes)
 
 
-def write_trc(path: str | os.PathLike, trajectory: MarkerTrajectory, *,
-              units: Literal["mm", "cm", "m"] = "mm", rate: float | None = None) -> None:
-    """Write a trajectory as an OpenSim ``.trc`` file (NaN as empty fields).
+def trc_text(trajectory: MarkerTrajectory, name: str, *, units: Literal["mm", "cm", "m"] = "mm",
+             rate: float | None = None) -> str:
+    """A trajectory as the text of an OpenSim ``.trc`` file named ``name`` (NaN as empty fields).
 
     Args:
-        path: output file.
         trajectory: positions in metres.
+        name: the file name the header gives.
         units: length unit of the file.
         rate: DataRate for the header; default the trajectory's rate, else from the mean step.
     """
     if units not in UNITS_TO_METRES:
         raise ValueError(f"unknown units {units!r} (known: {', '.join(UNITS_TO_METRES)})")
-    path = Path(path)
     t = trajectory.time
     if rate is None:
         rate = trajectory.rate or (1.0 / float(np.mean(np.diff(t))) if t.size > 1 else 1.0)
     n_t, n_m = t.size, len(trajectory.names)
     lines = [
-        "\t".join(["PathFileType", "4", "(X/Y/Z)", path.name]),
+        "\t".join(["PathFileType", "4", "(X/Y/Z)", name]),
         "\t".join(["DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate",
                    "OrigDataStartFrame", "OrigNumFrames"]),
         "\t".join([f"{rate:g}", f"{rate:g}", str(n_t), str(n_m), units, f"{rate:g}", "1", str(n_t)]),
@@ -410,7 +409,14 @@ def write_trc(path: str | os.PathLike, trajectory: MarkerTrajectory, *,
     for i in range(n_t):
         cells = ["" if math.isnan(v) else f"{v:.10g}" for v in values[i]]
         lines.append("\t".join([str(i + 1), f"{t[i]:.10g}"] + cells))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return "\n".join(lines) + "\n"
+
+
+def write_trc(path: str | os.PathLike, trajectory: MarkerTrajectory, *,
+              units: Literal["mm", "cm", "m"] = "mm", rate: float | None = None) -> None:
+    """Write a trajectory as an OpenSim ``.trc`` file (:func:`trc_text`)."""
+    path = Path(path)
+    path.write_text(trc_text(trajectory, path.name, units=units, rate=rate), encoding="utf-8")
 
 
 def load_landmarks(path: str | os.PathLike, mapping: LandmarkMap | None = None, *,

@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from shoulder_drake import __version__
+from shoulder_drake.analysis.opensim_files import export_scenario, landmark_trajectory, write_landmarks
 from shoulder_drake.analysis.outputs import Sample, timeseries_columns
 from shoulder_drake.analysis.rom import MIN_TARGET_PEAK_DEG
 from shoulder_drake.analysis.study_io import STATUS_FAILED, STATUS_OK, write_json_atomic, write_timeseries
@@ -71,6 +72,12 @@ class ScenarioResult:
 
 
 def _timeseries(sd, context, upto: float | None = None, finite_prefix: bool = False) -> pd.DataFrame:
+    """The logged samples, averaged into bins of the scenario's log period, as ``timeseries.csv``'s table
+    (:func:`_samples`)."""
+    return pd.DataFrame(timeseries_columns(_samples(sd, context, upto, finite_prefix)))
+
+
+def _samples(sd, context, upto: float | None = None, finite_prefix: bool = False) -> Sample:
     """The logged samples, averaged into bins of the scenario's log period.
 
     With ``finite_prefix`` (a failed run) only the rows before the first one holding a non-finite logged
@@ -101,10 +108,16 @@ def _timeseries(sd, context, upto: float | None = None, finite_prefix: bool = Fa
         means = {name: m[:, :rows] for name, m in means.items()}
         times = times[:rows]
 
-    sample = Sample(np.minimum(times, t[-1] if n else 0.0), means, sd.muscles.segment_names, sd.landmark_names,
-                    sd.model.glenoid_outline, sd.model.body_weight)
-    table = timeseries_columns(sample)
-    return pd.DataFrame(table)
+    return Sample(np.minimum(times, t[-1] if n else 0.0), means, sd.muscles.segment_names, sd.landmark_names,
+                  sd.model.glenoid_outline, sd.model.body_weight)
+
+
+def _write_opensim_files(sd, sample: Sample, folder: Path) -> None:
+    """``landmarks.trc`` from the logged landmarks, then the Storage files (:mod:`analysis.opensim_files`)."""
+    names = sd.monitor.landmark_names
+    positions = sample.means["landmarks"].T.reshape(-1, len(names), 3)
+    write_landmarks(folder, landmark_trajectory(sample.time, names, positions))
+    export_scenario(folder)
 
 
 def _check(sd, context) -> None:
@@ -217,8 +230,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
     phases = {"build_s": built - start}
     context, error, simulated, stopped = simulate_scenario(sd, progress=progress, phases=phases)
     failed = error is not None
-    table = _timeseries(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
-    path = write_timeseries(table, folder / "timeseries.csv", allow_nan=failed)
+    sample = _samples(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
+    path = write_timeseries(pd.DataFrame(timeseries_columns(sample)), folder / "timeseries.csv", allow_nan=failed)
+    _write_opensim_files(sd, sample, folder)
     info = {
         "motion": sd.motion.source,
         "motion_residual_rms_mm": sd.motion.paths.rms_residual_mm,
