@@ -129,8 +129,8 @@ def read_storage(path: str | os.PathLike) -> Storage:
 def increasing(time: Sequence[float]) -> np.ndarray:
     """Mask of the samples whose time exceeds every earlier one: OpenSim's files need strictly increasing
     times, and a run's last log period may hold a single sample stamped with the previous period's end
-    (``timeseries.csv`` keeps it)."""
-    t = np.asarray(time, dtype=float)
+    (``timeseries.csv`` keeps it). Times are compared as the files write them (10 significant digits)."""
+    t = np.array([float(f"{v:.10g}") for v in np.asarray(time, dtype=float)])  # as the files write them
     return t > np.maximum.accumulate(np.concatenate([[-np.inf], t[:-1]]))
 
 

@@ -6,7 +6,8 @@ the joint-load columns computed from the mean JRF vector); a scenario that
 diverges (non-finite state, the scapula sinking into the thorax, a membrane deep in
 a wrap surface, a Drake error) stops with a clear error, its log so far kept and
 flagged ``failed``. :func:`run_study` runs scenarios in worker processes, prints a
-progress line per scenario, writes ``summary.json`` and every table and figure
+line per finished scenario and live progress of the running ones (:mod:`shoulder_drake.study.progress`),
+writes ``summary.json`` and every table and figure
 (:mod:`shoulder_drake.analysis.report`); the other scenarios finish when one fails.
 Scenarios that differ only in their tears share one set-up (:mod:`shoulder_drake.study.preparation`),
 made once in its own worker before them; a failed set-up fails its scenarios only.
@@ -36,7 +37,8 @@ from shoulder_drake.skeleton.scapulothoracic import ScapulothoracicGeometry
 from shoulder_drake.study.diagram import build_scenario_diagram
 from shoulder_drake.study.preparation import preparation_key, prepare
 from shoulder_drake.study.scenario import Scenario
-from shoulder_drake.study.workers import ProcessRunner
+from shoulder_drake.study.progress import Progress, ProgressBoard
+from shoulder_drake.study.workers import ProcessRunner, report_progress
 
 #: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
 #: 10 kN at the contact's 5e5 N/m (sdf/shoulder.sdf), 15x body weight, far beyond any load of an arm raise, so
@@ -145,17 +147,18 @@ def _check(sd, context) -> None:
                                f"surface at t = {t:.3f} s")
 
 
-def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, end_time: float | None = None,
+def simulate_scenario(sd, *, progress: Callable[[float, float, float], None] | None = None,
+                      end_time: float | None = None,
                       stop_when_tracking_lost: bool = True, phases: dict | None = None):
     """Simulate a built :class:`~shoulder_drake.study.diagram.ScenarioDiagram`.
 
     Args:
         sd: the scenario diagram.
-        progress: called with the simulated time at every check.
+        progress: called at every check with the simulated time [s], the end time [s] and the flexion [deg].
         end_time: s (default: the motion's end).
         stop_when_tracking_lost: stop when EM or EL is :data:`TRACKING_LOST` from its target.
         phases: if given, receives the wall times (s) of the two parts: ``settle_s`` (the initial context: the
-            membranes settled under the holding activations) and ``simulate_s``.
+            membranes settled under the holding activations; set before the first step) and ``simulate_s``.
 
     Returns:
         (context, error message or None, simulated time, why it stopped early or None).
@@ -163,6 +166,8 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
     start = time.perf_counter()
     context = sd.create_initial_context()
     settled = time.perf_counter()
+    if phases is not None:
+        phases["settle_s"] = settled - start
     simulator = sd.create_simulator(context)
     simulator.Initialize()
     end = sd.end_time if end_time is None else end_time
@@ -186,7 +191,8 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
             simulator.AdvanceTo(t)
             _check(sd, context)
             if progress is not None:
-                progress(t)
+                flexion = sd.monitor.GetOutputPort("flexion").Eval(sd.monitor.GetMyContextFromRoot(context))[0]
+                progress(t, end, float(np.degrees(flexion)))
             if stop_when_tracking_lost and humerus:
                 err = sd.controller.GetOutputPort("tracking_error").Eval(controller_context)[humerus]
                 if err.max() > TRACKING_LOST:
@@ -203,14 +209,14 @@ def simulate_scenario(sd, *, progress: Callable[[float], None] | None = None, en
     return context, error, context.get_time(), stopped
 
 
-def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[[float], None] | None = None,
+def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[[Progress], None] | None = None,
                  preparation=None) -> ScenarioResult:
     """Build, simulate and log one scenario into ``out_dir/<scenario.name>/``.
 
     Args:
         scenario: the scenario.
         out_dir: the study folder.
-        progress: called with the simulated time at every divergence check.
+        progress: called with a :class:`~shoulder_drake.study.progress.Progress` at every divergence check.
         preparation: its tear-independent set-up (:func:`shoulder_drake.study.preparation.prepare`, shared
             with other scenarios); made here when None (and then counted in the wall time).
 
@@ -228,11 +234,21 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
                               f"{type(err).__name__}: {err}")
     built = time.perf_counter()
     phases = {"build_s": built - start}
-    context, error, simulated, stopped = simulate_scenario(sd, progress=progress, phases=phases)
+
+    def report(t: float, end: float, flexion_deg: float) -> None:
+        wall = time.perf_counter() - start
+        progress(Progress(scenario.name, t, end, flexion_deg, wall, phases["build_s"] + phases.get("settle_s", 0.0)))
+
+    context, error, simulated, stopped = simulate_scenario(sd, progress=report if progress is not None else None,
+                                                           phases=phases)
     failed = error is not None
     sample = _samples(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
     path = write_timeseries(pd.DataFrame(timeseries_columns(sample)), folder / "timeseries.csv", allow_nan=failed)
-    _write_opensim_files(sd, sample, folder)
+    try:
+        _write_opensim_files(sd, sample, folder)
+        opensim_error = None
+    except Exception as err:  # the run and its log stand; the OpenSim files are made from them (export)
+        opensim_error = f"{type(err).__name__}: {err}"
     info = {
         "motion": sd.motion.source,
         "motion_residual_rms_mm": sd.motion.paths.rms_residual_mm,
@@ -242,6 +258,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
         "resolution": list(scenario.mesh_resolution),
         "qp_failures": int(sd.controller.GetOutputPort("failures").Eval(sd.controller.GetMyContextFromRoot(context))[0]),
         "stopped": stopped,
+        "opensim_files_error": opensim_error,
         "target_peak_deg": float(np.degrees(np.max(sd.motion.flexion))),  # of the motion, not of the log
     }
     info["rom_bounded_by_target"] = round(info["target_peak_deg"]) < MIN_TARGET_PEAK_DEG
@@ -267,7 +284,7 @@ def _worker(scenario: Scenario, out_dir: str, preparation=None) -> ScenarioResul
     :class:`~shoulder_drake.study.workers.ProcessRunner` and fails this scenario only."""
     if os.environ.get("SHOULDER_DRAKE_INJECT_ABORT") == scenario.name:  # test hook: the worker dies (C++ abort)
         os.abort()
-    return run_scenario(scenario, out_dir, preparation=preparation)
+    return run_scenario(scenario, out_dir, preparation=preparation, progress=report_progress)
 
 
 def installed_version(distribution: str) -> str | None:
@@ -347,6 +364,8 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         groups.setdefault(preparation_key(s), []).append(s)
     preparations: dict[int, dict] = {}  # group -> its set-up's record
 
+    board = ProgressBoard(stream)  # live lines of the running scenarios, above them the finished ones
+
     def line(r: ScenarioResult) -> None:
         tail = f"ok, {r.simulated_s:.2f} s simulated" if r.status == STATUS_OK else f"FAILED: {r.error.splitlines()[0]}"
         if r.info.get("stopped"):
@@ -354,16 +373,15 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         if r.info.get("rom_bounded_by_target"):
             tail += (f" (target peaks at {r.info['target_peak_deg']:.0f}° < {MIN_TARGET_PEAK_DEG:.0f}°: its ROM "
                      f"is bounded by the target)")
-        stream.write(f"[{len(results)}/{len(scenarios)}] {r.name:18s} {r.wall_time_s:7.1f} s wall "
-                     f"(elapsed {time.perf_counter() - start:6.1f} s)  {tail}\n")
-        stream.flush()
+        board.done(r.name)
+        board.write(f"[{len(results)}/{len(scenarios)}] {r.name:18s} {r.wall_time_s:7.1f} s wall "
+                    f"(elapsed {time.perf_counter() - start:6.1f} s)  {tail}\n")
 
     def prep_line(record: dict) -> None:
         what = (f"{record['wall_time_s']:7.1f} s wall" if record["error"] is None
                 else f"FAILED: {record['error'].splitlines()[0]}")
-        stream.write(f"[set-up] {', '.join(record['scenarios'])}: meshes, motion, passive membranes {what} "
-                     f"(elapsed {time.perf_counter() - start:6.1f} s)\n")
-        stream.flush()
+        board.write(f"[set-up] {', '.join(record['scenarios'])}: meshes, motion, passive membranes {what} "
+                    f"(elapsed {time.perf_counter() - start:6.1f} s)\n")
 
     # Every set-up and every scenario runs in a fresh ("spawn") worker process of its own with
     # single-threaded BLAS, also for one worker: the numbers then do not depend on the number of workers or
@@ -377,7 +395,7 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
     for s in scenarios:  # an earlier run's log must not pass for this one's (also if this one never starts)
         (out / s.name / "timeseries.csv").unlink(missing_ok=True)
     try:
-        runner = ProcessRunner(workers)
+        runner = ProcessRunner(workers, on_progress=board.update)
         tasks = {}
         for k, group in enumerate(groups.values()):  # each group's set-up first, its scenarios when it is done
             tasks[("set-up", k)] = group
@@ -405,6 +423,7 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
             results[r.name] = r
             line(r)
     finally:
+        board.close()
         for var, value in saved.items():
             if value is None:
                 os.environ.pop(var, None)

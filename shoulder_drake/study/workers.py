@@ -27,9 +27,22 @@ from typing import Any, Callable, Hashable, Iterator
 
 #: How long a worker may take to exit after it has sent its result (s) before it is killed.
 EXIT_TIMEOUT = 60.0
+#: The tag of a progress message on a task's pipe (the result is an ``(ok, value)`` pair with a bool first).
+PROGRESS = "progress"
+
+_progress_conn = None  # in a worker process: its task's pipe
+
+
+def report_progress(payload: Any) -> None:
+    """In a task run by :class:`ProcessRunner`: send ``payload`` (picklable, small) to the parent's
+    ``on_progress`` while the task runs. Elsewhere (a task run in the calling process) it does nothing."""
+    if _progress_conn is not None:
+        _progress_conn.send((PROGRESS, payload))
 
 
 def _child(conn, fn: Callable, args: tuple) -> None:
+    global _progress_conn
+    _progress_conn = conn
     try:
         out = (True, fn(*args))
     except BaseException as err:  # noqa: BLE001 - everything is reported to the parent, nothing raised here
@@ -60,12 +73,15 @@ class ProcessRunner:
 
     Args:
         workers: processes at a time (at least 1).
+        on_progress: called in the parent as ``on_progress(key, payload)`` for every :func:`report_progress`
+            of a running task, while :meth:`finished` waits.
 
     Functions and their arguments must be picklable (module-level functions); so must the results. The
     children inherit the parent's environment at the time they start.
     """
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, on_progress: Callable[[Hashable, Any], None] | None = None):
+        self._on_progress = on_progress
         self._context = multiprocessing.get_context("spawn")
         self._workers = max(1, int(workers))
         self._queue: deque = deque()
@@ -93,26 +109,35 @@ class ProcessRunner:
             self._running[receive] = (key, process)
         return failed
 
-    def _collect(self, conn) -> tuple[Hashable, bool, Any]:
-        key, process = self._running.pop(conn)
+    def _collect(self, conn) -> tuple[Hashable, bool, Any] | None:
+        """The task's result, or None after a progress message (the task still runs)."""
+        key, process = self._running[conn]
         try:
-            ok, value = conn.recv()
+            message = conn.recv()
         except Exception as err:  # no (whole) result: the process died, or its result cannot be read
-            process.join(EXIT_TIMEOUT)
-            if process.exitcode is None:
-                process.kill()
-                process.join()
+            del self._running[conn]
+            self._end(process, wait=EXIT_TIMEOUT)
+            conn.close()
             how = (f"worker process died ({exit_description(process.exitcode)})" if isinstance(err, EOFError)
                    else f"the worker's result could not be read: {type(err).__name__}: {err} "
                         f"({exit_description(process.exitcode)})")
-            ok, value = False, how
-        else:
-            process.join(EXIT_TIMEOUT)
-            if process.exitcode is None:  # hangs on its way out: the result is in, so end it
-                process.kill()
-                process.join()
+            return key, False, how
+        if isinstance(message, tuple) and len(message) == 2 and message[0] == PROGRESS:
+            if self._on_progress is not None:
+                self._on_progress(key, message[1])
+            return None
+        del self._running[conn]
+        self._end(process, wait=EXIT_TIMEOUT)  # the result is in: a process that hangs on its way out is ended
         conn.close()
+        ok, value = message
         return key, ok, value
+
+    @staticmethod
+    def _end(process, *, wait: float) -> None:
+        process.join(wait)
+        if process.exitcode is None:
+            process.kill()
+            process.join()
 
     def close(self) -> None:
         """Drop what is queued and end what is running (terminate, join, close the pipes)."""
@@ -136,7 +161,9 @@ class ProcessRunner:
             yield from self._start()
             while self._running:
                 for conn in wait(list(self._running)):
-                    yield self._collect(conn)
-                    yield from self._start()
+                    done = self._collect(conn)
+                    if done is not None:
+                        yield done
+                        yield from self._start()
         finally:
             self.close()

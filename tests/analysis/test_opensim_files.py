@@ -45,6 +45,8 @@ def test_storage_errors_name_the_file(tmp_path):
 
 def test_increasing_drops_a_repeated_last_time():
     np.testing.assert_array_equal(increasing([0.01, 0.02, 0.03, 0.03]), [True, True, True, False])
+    # as written (10 significant digits): 0.15000000000000002 is 0.15 again
+    np.testing.assert_array_equal(increasing([0.14, 0.15, 0.15000000000000002]), [True, True, False])
 
 
 @pytest.fixture(scope="module")

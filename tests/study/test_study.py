@@ -45,12 +45,19 @@ def test_cli_study_writes_every_file(tiny_study):
     assert len(setups) == 2 and all("wall" in ln and "elapsed" in ln for ln in setups), proc.stdout
     assert {ln.split(":")[0] for ln in setups} == {"[set-up] intact, ssp, ssp-ssc, ssp-isp-tmi",
                                                   "[set-up] intact+rev, ssp+rev, ssp-ssc+rev, ssp-isp-tmi+rev"}
+    # live progress of the running scenarios: not a terminal here, so plain lines (at least the first of each)
+    live = [ln for ln in proc.stdout.splitlines() if re.match(r"\S+ +t = \d+\.\d\d / \d+\.\d\d s  flexion", ln)]
+    assert {ln.split()[0] for ln in live} == set(STUDY_SCENARIOS), proc.stdout
+    assert all("elapsed" in ln and "remaining" in ln for ln in live)
+    assert "\x1b[" not in proc.stdout  # no terminal control codes in a log
     for name in STUDY_SCENARIOS:
         ts = pd.read_csv(out / name / "timeseries.csv")
         for col in TIMESERIES_COLUMNS:
             assert col in ts.columns, (name, col)
         assert any(c.startswith("activation_") for c in ts.columns)
         assert len(ts) > 10
+        assert all((out / name / f).is_file() for f in ("landmarks.trc", "kinematics.mot", "activations.sto",
+                                                         "joint_reaction.sto")), name
     rom = pd.read_csv(out / "rom.csv")
     assert list(rom.columns) == ["scenario", "torn", "reverse", "rom_deg"] and len(rom) == 8
     diff = pd.read_csv(out / "jrf_difference.csv")
