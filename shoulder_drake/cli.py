@@ -1,7 +1,7 @@
 """The ``shoulder-drake`` command line.
 
     shoulder-drake study --out DIR           the 8 study scenarios (built-in flexion), tables, figures, report
-    shoulder-drake run NAME --out DIR        one scenario (study name, or from --scenario-file), --motion FILE.trc
+    shoulder-drake run NAME --out DIR        one scenario (study name, or from --scenario-file), --motion FILE.trc|.c3d
     shoulder-drake validate --study DIR      the intact model against in-vivo data, from DIR's existing intact run
     shoulder-drake validate [--out DIR]      the same, running the intact scenario into DIR first if it has none
     shoulder-drake model-info                bodies, masses, joints, landmarks, rest-pose landmark positions
@@ -249,7 +249,9 @@ def build_parser() -> argparse.ArgumentParser:
     rn = sub.add_parser("run", help="run one scenario")
     rn.add_argument("name", help="scenario name (a study name, or one in --scenario-file)")
     rn.add_argument("--out", required=True, help="output folder")
-    rn.add_argument("--motion", default=None, help="motion-capture .trc file to track instead of the synthetic flexion")
+    rn.add_argument("--motion", default=None,
+                    help="motion-capture .trc or .c3d file to track instead of the synthetic flexion "
+                         "(C3D: pip install 'shoulder-drake[c3d]')")
     rn.add_argument("--motion-gaps", dest="motion_gaps", choices=GAP_POLICIES, default="raise",
                     help="missing marker values in --motion: an error (default), interpolate interior gaps, keep")
     rn.add_argument("--scenario-file", default=None, help="TOML file of scenarios")

@@ -34,11 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
+from shoulder_drake.motion.c3d import read_markers
 from shoulder_drake.motion.feasible import FeasiblePaths, SkeletonIK, feasible_paths, register_feasible_paths
 from shoulder_drake.motion.morphing import morph_trajectory
 from shoulder_drake.motion.synthetic import FlexionSpec, RestSkeleton, synthetic_flexion
-from shoulder_drake.motion.trc import read_trc
 from shoulder_drake.skeleton import isb
+from shoulder_drake.skeleton.landmarks import normalise_map
 
 #: Landmark weights of the synthetic motion's IK: the humerus carries the prescribed flexion; the girdle
 #: follows the published rhythm as far as the ligaments and the thorax allow.
@@ -149,11 +150,11 @@ def marker_target_motion(
     thorax_alignment: str = "subject",
     gaps: str = "raise",
 ) -> TargetMotion:
-    """Targets from a motion-capture file (OpenSim ``.trc``), feasible for ``model``.
+    """Targets from a motion-capture file (OpenSim ``.trc`` or ``.c3d``), feasible for ``model``.
 
     Args:
         model: the :class:`~shoulder_drake.skeleton.model.ShoulderModel`.
-        path: the ``.trc`` file (mm or m).
+        path: the ``.trc`` or ``.c3d`` file (mm, cm or m; :func:`shoulder_drake.motion.c3d.read_markers`).
         mapping: ISB name -> file marker (or affine combination), added to the built-in map of the
             reference trial's names (:func:`shoulder_drake.skeleton.landmarks.map_markers`).
         sample_rate: resample the IK to this rate (frames/s; None: every frame of the file).
@@ -165,7 +166,15 @@ def marker_target_motion(
     Raises:
         ValueError: naming the file, for a malformed file or markers the morph cannot use.
     """
-    trajectory = read_trc(path, gaps=gaps).to_isb(mapping)
+    markers = read_markers(path, gaps=gaps)
+    if mapping:
+        absent = {name: m for name, expr in normalise_map(mapping, source=f"{path}: marker map").items()
+                  for m in expr if m not in markers.names}
+        if absent:
+            raise ValueError(f"{path}: the marker map names marker(s) the file does not have: "
+                             + ", ".join(f"{m} (for {name})" for name, m in absent.items())
+                             + f"; the file has {', '.join(markers.names)}")
+    trajectory = markers.to_isb(mapping)
     notes = list(trajectory.notes)
     context = model.plant.CreateDefaultContext()
     try:

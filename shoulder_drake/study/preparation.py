@@ -106,7 +106,7 @@ class Preparation:
 def prepare_motion(model, scenario: Scenario) -> TargetMotion:
     """The scenario's feasible targets for ``model`` (:class:`~shoulder_drake.skeleton.model.ShoulderModel`)."""
     if scenario.motion is not None:
-        return marker_target_motion(model, scenario.motion, gaps=scenario.motion_gaps)
+        return marker_target_motion(model, scenario.motion, scenario.markers, gaps=scenario.motion_gaps)
     start = None if scenario.start_flexion_deg is None else np.radians(scenario.start_flexion_deg)
     spec = FlexionSpec(peak_elevation=np.radians(scenario.peak_flexion_deg), duration=scenario.raise_duration_s,
                        start_elevation=start)

@@ -27,6 +27,7 @@ from shoulder_drake.muscles.assembly import DEFAULT_RESOLUTION
 from shoulder_drake.muscles.data import MuscleDataError, muscle_names
 from shoulder_drake.muscles.settings import MembraneSettings
 from shoulder_drake.paths import read_toml
+from shoulder_drake.skeleton.landmarks import LandmarkMapError, normalise_map
 from shoulder_drake.skeleton.model import DEFAULT_TIME_STEP, ReverseImplant
 
 #: Membrane mesh resolutions (nodes across the width, nodes from origin to insertion). "default":
@@ -74,7 +75,12 @@ class Scenario:
         torn: muscles removed entirely (muscle names of the muscle data file).
         reverse: reverse shoulder arthroplasty.
         implant: the implant's offsets (None: the study's, Boileau et al. 2005).
-        motion: None for the built-in synthetic flexion, or a motion-capture ``.trc`` file.
+        motion: None for the built-in synthetic flexion, or a motion-capture ``.trc`` or ``.c3d`` file (C3D
+            needs the optional ``ezc3d``: ``pip install shoulder-drake[c3d]``).
+        markers: the motion file's marker names for the model's ISB landmarks (landmark -> marker, or an affine
+            combination ``{marker: coefficient}``), added to the built-in map: markers named as ISB landmarks
+            (IJ, C7, ..., EL) and those of the Seth 2019 trials need none
+            (:func:`shoulder_drake.skeleton.landmarks.map_markers`).
         motion_gaps: missing marker values in ``motion``: "raise" (an error naming the first),
             "interpolate" (interior gaps linearly in time) or "keep" (:func:`shoulder_drake.motion.trc.read_trc`).
         peak_flexion_deg: peak humerothoracic flexion of the synthetic motion (deg).
@@ -106,6 +112,7 @@ class Scenario:
     reverse: bool = False
     implant: ReverseImplant | None = None
     motion: Path | None = None
+    markers: dict | None = None
     motion_gaps: str = "raise"
     peak_flexion_deg: float = 150.0
     start_flexion_deg: float | None = None
@@ -249,9 +256,17 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
         raise ScenarioError(f"{where}: field 'implicit_coupling' must be true or false, "
                             f"got {table['implicit_coupling']!r}")
     fields.update({k: table[k] for k in ("motion_gaps", "implicit_coupling", "coupling_lines") if k in table})
+    if "markers" in table:
+        if not isinstance(table["markers"], dict):
+            raise ScenarioError(f"{where}: field 'markers' must be a table of landmark = marker name "
+                                f"(or {{marker = coefficient, ...}}), got {table['markers']!r}")
+        try:
+            fields["markers"] = normalise_map(table["markers"], source=f"{where}: field 'markers'")
+        except LandmarkMapError as err:
+            raise ScenarioError(str(err)) from None
     try:
         return Scenario(name=name, torn=tuple(torn), reverse=reverse, resolution=resolution,
-                        motion=_path_field(table, "motion", where, base, "a .trc file path"),
+                        motion=_path_field(table, "motion", where, base, "a .trc or .c3d file path"),
                         mesh_dir=_path_field(table, "mesh_dir", where, base, "a folder path", folder=True),
                         muscles=muscles_file, **fields)
     except ScenarioError as err:
