@@ -99,6 +99,8 @@ def study(args: argparse.Namespace) -> int:
     scenarios = [_controller_options(s, args) for s in scenarios]
     print(f"shoulder-drake study: {len(scenarios)} scenario(s) -> {args.out} ({args.workers} worker(s))", flush=True)
     summary = run_study(scenarios, args.out, workers=args.workers, validate=not args.no_validate)
+    if args.replay:
+        _replays(args.out)
     failed = [n for n, s in summary["scenarios"].items() if s["status"] != "ok"]
     _print_tables(summary.get("report", {}))
     if "validation_md" in summary.get("report", {}):
@@ -140,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         scenario = scenario.replace(motion=Path(args.motion), motion_gaps=args.motion_gaps)
     scenario = _controller_options(scenario, args)
     summary = run_study([scenario], args.out, workers=1)
+    if args.replay:
+        _replays(Path(args.out) / scenario.name)
     return 0 if summary["scenarios"][scenario.name]["status"] == "ok" else 1
 
 
@@ -194,6 +198,27 @@ def validate(args: argparse.Namespace) -> int:
     return _validate_into(out)
 
 
+def _replays(run_dir) -> None:
+    """Write the replays of a run and say where (a failure is reported, the run stands)."""
+    from shoulder_drake.study.replay import make_replays
+
+    try:
+        for name, path in make_replays(run_dir).items():
+            print(f"replay {name}: {path} ({path.stat().st_size / 1e6:.1f} MB)", flush=True)
+    except (FileNotFoundError, ValueError, RuntimeError) as err:
+        print(f"replay: {err}", flush=True)
+
+
+def replay(args: argparse.Namespace) -> int:
+    from shoulder_drake.study.replay import make_replays
+
+    if not Path(args.run_dir).is_dir():
+        raise ValueError(f"{args.run_dir}: no such folder")
+    for name, path in make_replays(args.run_dir).items():
+        print(f"replay {name}: {path} ({path.stat().st_size / 1e6:.1f} MB)", flush=True)
+    return 0
+
+
 def export(args: argparse.Namespace) -> int:
     from shoulder_drake.analysis.opensim_files import export_scenario
     from shoulder_drake.analysis.study_io import TIMESERIES_FILE
@@ -243,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--scenarios", default=None, help="comma-separated study scenario names (default: all 8)")
     st.add_argument("--scenario-file", default=None, help="TOML file of scenarios (instead of the study's)")
     st.add_argument("--no-validate", action="store_true", help="skip the validation report")
+    st.add_argument("--replay", action="store_true", help="then write each scenario's replay.html")
     scenario_options(st)
     st.set_defaults(func=study)
 
@@ -255,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     rn.add_argument("--motion-gaps", dest="motion_gaps", choices=GAP_POLICIES, default="raise",
                     help="missing marker values in --motion: an error (default), interpolate interior gaps, keep")
     rn.add_argument("--scenario-file", default=None, help="TOML file of scenarios")
+    rn.add_argument("--replay", action="store_true", help="then write the scenario's replay.html")
     scenario_options(rn)
     rn.set_defaults(func=run)
 
@@ -268,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default: validation)")
     scenario_options(va)
     va.set_defaults(func=validate)
+
+    rp = sub.add_parser("replay", help="write each scenario's replay.html (open offline in a browser) from its "
+                                       "recorded replay.npz")
+    rp.add_argument("run_dir", help="a study folder or one scenario folder")
+    rp.set_defaults(func=replay)
 
     ex = sub.add_parser("export", help="write a run's OpenSim files again (kinematics.mot, activations.sto, "
                                        "joint_reaction.sto) from its timeseries.csv and landmarks.trc")

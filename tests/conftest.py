@@ -52,3 +52,18 @@ def _reference_marker_is_honest(request):
     if REFERENCE_FIXTURE in request.fixturenames and request.node.get_closest_marker(REFERENCE_MARKER) is None:
         pytest.fail(f"{request.node.nodeid} used the '{REFERENCE_FIXTURE}' fixture (../shared/reference) without "
                     f"@pytest.mark.{REFERENCE_MARKER}", pytrace=False)
+
+
+@pytest.fixture(scope="session")
+def short_intact_run(tmp_path_factory):
+    """One short ``intact`` run at the test mesh (raise to 60° in 0.4 s): its scenario folder, with every file
+    a run writes (the log, the OpenSim files, the replay data)."""
+    from shoulder_drake.study.runner import run_scenario
+    from shoulder_drake.study.scenario import Scenario
+
+    out = tmp_path_factory.mktemp("short-run")
+    scenario = Scenario.from_name("intact", resolution="test", raise_duration_s=0.4, peak_flexion_deg=60.0,
+                                  hold_before_s=0.05)
+    result = run_scenario(scenario, out)
+    assert result.status == "ok", result.error
+    return out / "intact"

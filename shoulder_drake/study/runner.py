@@ -38,6 +38,7 @@ from shoulder_drake.study.diagram import build_scenario_diagram
 from shoulder_drake.study.preparation import preparation_key, prepare
 from shoulder_drake.study.scenario import Scenario
 from shoulder_drake.study.progress import Progress, ProgressBoard
+from shoulder_drake.study.recording import ReplayRecorder
 from shoulder_drake.study.workers import ProcessRunner, report_progress
 
 #: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
@@ -148,7 +149,7 @@ def _check(sd, context) -> None:
 
 
 def simulate_scenario(sd, *, progress: Callable[[float, float, float], None] | None = None,
-                      end_time: float | None = None,
+                      end_time: float | None = None, recorder: ReplayRecorder | None = None,
                       stop_when_tracking_lost: bool = True, phases: dict | None = None):
     """Simulate a built :class:`~shoulder_drake.study.diagram.ScenarioDiagram`.
 
@@ -157,6 +158,8 @@ def simulate_scenario(sd, *, progress: Callable[[float, float, float], None] | N
         progress: called at every check with the simulated time [s], the end time [s] and the flexion [deg].
         end_time: s (default: the motion's end).
         stop_when_tracking_lost: stop when EM or EL is :data:`TRACKING_LOST` from its target.
+        recorder: if given, captures a replay frame at the start and at every check
+            (:class:`~shoulder_drake.study.recording.ReplayRecorder`).
         phases: if given, receives the wall times (s) of the two parts: ``settle_s`` (the initial context: the
             membranes settled under the holding activations; set before the first step) and ``simulate_s``.
 
@@ -170,6 +173,8 @@ def simulate_scenario(sd, *, progress: Callable[[float, float, float], None] | N
         phases["settle_s"] = settled - start
     simulator = sd.create_simulator(context)
     simulator.Initialize()
+    if recorder is not None:
+        recorder.capture(context)
     end = sd.end_time if end_time is None else end_time
     error = stopped = None
     names = list(sd.landmark_names)
@@ -190,6 +195,8 @@ def simulate_scenario(sd, *, progress: Callable[[float, float, float], None] | N
             t = min(end, t + CHECK_PERIOD)
             simulator.AdvanceTo(t)
             _check(sd, context)
+            if recorder is not None:
+                recorder.capture(context)
             if progress is not None:
                 flexion = sd.monitor.GetOutputPort("flexion").Eval(sd.monitor.GetMyContextFromRoot(context))[0]
                 progress(t, end, float(np.degrees(flexion)))
@@ -239,8 +246,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
         wall = time.perf_counter() - start
         progress(Progress(scenario.name, t, end, flexion_deg, wall, phases["build_s"] + phases.get("settle_s", 0.0)))
 
+    recorder = ReplayRecorder(sd)
     context, error, simulated, stopped = simulate_scenario(sd, progress=report if progress is not None else None,
-                                                           phases=phases)
+                                                           phases=phases, recorder=recorder)
     failed = error is not None
     sample = _samples(sd, context, finite_prefix=failed)  # a failed run: the rows before the blow-up
     path = write_timeseries(pd.DataFrame(timeseries_columns(sample)), folder / "timeseries.csv", allow_nan=failed)
@@ -249,6 +257,11 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
         opensim_error = None
     except Exception as err:  # the run and its log stand; the OpenSim files are made from them (export)
         opensim_error = f"{type(err).__name__}: {err}"
+    try:
+        recorder.save(folder)
+        replay_error = None
+    except Exception as err:  # the run and its log stand without a replay
+        replay_error = f"{type(err).__name__}: {err}"
     info = {
         "motion": sd.motion.source,
         "motion_residual_rms_mm": sd.motion.paths.rms_residual_mm,
@@ -259,6 +272,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, *, progress: Callable[
         "qp_failures": int(sd.controller.GetOutputPort("failures").Eval(sd.controller.GetMyContextFromRoot(context))[0]),
         "stopped": stopped,
         "opensim_files_error": opensim_error,
+        "replay_data_error": replay_error,
         "target_peak_deg": float(np.degrees(np.max(sd.motion.flexion))),  # of the motion, not of the log
     }
     info["rom_bounded_by_target"] = round(info["target_peak_deg"]) < MIN_TARGET_PEAK_DEG

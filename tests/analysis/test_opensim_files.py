@@ -49,17 +49,9 @@ def test_increasing_drops_a_repeated_last_time():
     np.testing.assert_array_equal(increasing([0.14, 0.15, 0.15000000000000002]), [True, True, False])
 
 
-@pytest.fixture(scope="module")
-def run_folder(tmp_path_factory):
-    from shoulder_drake.study.runner import run_scenario
-    from shoulder_drake.study.scenario import Scenario
-
-    out = tmp_path_factory.mktemp("osim")
-    sc = Scenario.from_name("intact", resolution="test", raise_duration_s=0.3, peak_flexion_deg=40.0,
-                            hold_before_s=0.05)
-    r = run_scenario(sc, out)
-    assert r.status == "ok", r.error
-    return out / "intact"
+@pytest.fixture
+def run_folder(short_intact_run):
+    return short_intact_run
 
 
 def test_a_run_writes_its_opensim_files_and_they_agree_with_the_log(run_folder):
