@@ -34,6 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
+from shoulder_drake.analysis.references import BERGMANN_2011_MAX_FORCE_BW_PCT
 from shoulder_drake.analysis.study_io import REVERSE_SUFFIX, Study, write_figure_atomic
 from shoulder_drake.analysis.tables import flexion_curve
 
@@ -116,20 +117,33 @@ def unstable_ranges(flexion_deg: ArrayLike, stable: ArrayLike) -> list[tuple[flo
     return [(float(lo[i]), float(hi[j])) for i, j in zip(starts, ends)]
 
 
+def body_weight_N(timeseries: pd.DataFrame) -> float:
+    """The model's body weight [N] a log's |JRF| columns imply (``jrf_N`` over ``jrf_bw_pct`` / 100); NaN
+    without loads."""
+    ok = (timeseries["jrf_bw_pct"] > 0) & np.isfinite(timeseries["jrf_N"])
+    if not ok.any():
+        return float("nan")
+    return float(np.median(timeseries.loc[ok, "jrf_N"] / timeseries.loc[ok, "jrf_bw_pct"] * 100.0))
+
+
 def plot_joint_loads(
     study: Study,
     scenarios: Sequence[str],
     path: str | os.PathLike,
     *,
     title: str | None = None,
+    envelope: bool = False,
 ) -> Path:
-    """|JRF|, JCF and JSF against flexion for the given scenarios, unstable ranges as bars under the curves.
+    """|JRF|, JCF and JSF against flexion for the given scenarios, unstable ranges as bars under the curves
+    (each row labelled with its scenario); the |JRF| panel also in %BW (right axis).
 
     Args:
         study: the loaded study.
         scenarios: names to draw (those absent from the study are skipped; at least one must be present).
         path: PNG to write.
         title: figure title.
+        envelope: draw the in-vivo envelope on the |JRF| panel: Bergmann et al. 2011's highest GH force,
+            238 %BW (instrumented prostheses; :data:`~shoulder_drake.analysis.references.BERGMANN_2011_MAX_FORCE_BW_PCT`).
 
     Returns:
         the path written.
@@ -160,7 +174,21 @@ def plot_joint_loads(
             if ranges:
                 ax.broken_barh([(a, max(b - a, 0.2)) for a, b in ranges], (y0, h),
                                facecolors=scenario_color(name, study.names))
+                ax.text(ranges[0][0], y0 + 0.5 * h, f" {name} ", color=scenario_color(name, study.names),
+                        fontsize=6.5, ha="right", va="center")
         ylim = (top - (len(names) + 0.5) * 1.3 * h, max(highs) + 0.05 * span)
+        if column == "jrf_N":
+            bw = body_weight_N(study[names[0]].timeseries)
+            if envelope and np.isfinite(bw):
+                limit = BERGMANN_2011_MAX_FORCE_BW_PCT / 100.0 * bw
+                ax.axhline(limit, color="0.25", lw=1.0, ls="--")
+                ax.text(ax.get_xlim()[1], limit, f"in vivo, highest (Bergmann 2011): "
+                        f"{BERGMANN_2011_MAX_FORCE_BW_PCT:.0f} %BW  ", fontsize=7, ha="right", va="bottom", color="0.25")
+                ylim = (ylim[0], max(ylim[1], 1.08 * limit))
+            if np.isfinite(bw):
+                right = ax.secondary_yaxis("right", functions=(lambda n, bw=bw: 100.0 * n / bw,
+                                                               lambda pct, bw=bw: pct * bw / 100.0))
+                right.set_ylabel("|JRF| (%BW)")
         # Ticks only over the curves' range: the band below holds the bars, not values.
         ax.set_yticks([t for t in ax.get_yticks() if min(lows) - 1e-9 * span <= t <= ylim[1]])
         ax.set_ylim(*ylim)
@@ -186,8 +214,9 @@ def reverse_scenarios(study: Study) -> list[str]:
 
 def plot_tears(study: Study, path: str | os.PathLike) -> Path:
     """Joint loads of the native-joint scenarios (intact, ssp, ssp-ssc, ssp-isp-tmi and any custom tear)
-    against flexion."""
-    return plot_joint_loads(study, native_scenarios(study), path, title="GH joint load, rotator cuff tears")
+    against flexion, with the in-vivo envelope."""
+    return plot_joint_loads(study, native_scenarios(study), path, title="GH joint load, rotator cuff tears",
+                            envelope=True)
 
 
 def plot_reverse(study: Study, path: str | os.PathLike) -> Path:

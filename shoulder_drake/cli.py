@@ -200,22 +200,27 @@ def validate(args: argparse.Namespace) -> int:
 
 def _replays(run_dir) -> None:
     """Write the replays of a run and say where (a failure is reported, the run stands)."""
-    from shoulder_drake.study.replay import make_replays
-
     try:
-        for name, path in make_replays(run_dir).items():
-            print(f"replay {name}: {path} ({path.stat().st_size / 1e6:.1f} MB)", flush=True)
+        _write_replays(run_dir)
     except (FileNotFoundError, ValueError, RuntimeError) as err:
         print(f"replay: {err}", flush=True)
 
 
-def replay(args: argparse.Namespace) -> int:
+def _write_replays(run_dir) -> None:
+    """The replays of a run, and the study's report.html again (its links to them)."""
+    from shoulder_drake.analysis.report_html import REPORT_HTML, write_report_html
     from shoulder_drake.study.replay import make_replays
 
+    for name, path in make_replays(run_dir).items():
+        print(f"replay {name}: {path} ({path.stat().st_size / 1e6:.1f} MB)", flush=True)
+    if (Path(run_dir) / REPORT_HTML).is_file():
+        print(f"report: {write_report_html(run_dir)}", flush=True)
+
+
+def replay(args: argparse.Namespace) -> int:
     if not Path(args.run_dir).is_dir():
         raise ValueError(f"{args.run_dir}: no such folder")
-    for name, path in make_replays(args.run_dir).items():
-        print(f"replay {name}: {path} ({path.stat().st_size / 1e6:.1f} MB)", flush=True)
+    _write_replays(args.run_dir)
     return 0
 
 

@@ -475,6 +475,13 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
         except Exception as err:  # a report that cannot be made (e.g. intact failed) must not lose the runs
             summary["report_error"] = f"{type(err).__name__}: {err}"
         _validation_into(summary, out, validate and "intact" in results)
+        if "report" in summary:
+            from shoulder_drake.analysis.report_html import write_report_html
+
+            try:
+                summary["report"]["report_html"] = str(write_report_html(out))
+            except Exception as err:  # the tables, figures and runs stand
+                summary["report_error"] = f"{type(err).__name__}: {err}"
         write_json_atomic(summary, out / "summary.json")
     return summary
 

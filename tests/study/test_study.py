@@ -64,6 +64,8 @@ def test_cli_study_writes_every_file(tiny_study):
     assert list(diff.columns) == ["scenario", "torn", "reverse", "mean_jrf_difference_pct"] and len(diff) == 7
     for fig in ("joint_loads_tears.png", "joint_loads_reverse.png", "scapular_upward_rotation.png", "rom.png"):
         assert (out / "figures" / fig).stat().st_size > 1000
+    page = (out / "report.html").read_text()  # the study on one page, the figures in it
+    assert page.count("data:image/png;base64,") >= 4 and "Range of motion" in page
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["scenarios"]) == set(STUDY_SCENARIOS)
     assert summary["wall_time_s"] > 0
