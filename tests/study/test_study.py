@@ -337,7 +337,7 @@ def test_custom_scenarios_get_their_load_figures(tmp_path):
     ("resolution = [4, true]", "'resolution' must be a name"),
     ("mesh_dir = 5", "'mesh_dir' must be a folder path"),
     ('mesh_dir = "no-such-folder"', "'mesh_dir': no folder"),
-    ("motion = 3", "'motion' must be a .trc file path"),
+    ("motion = 3", "'motion' must be a .trc or .c3d file path"),
     ('motion_gaps = "fill"', "'motion_gaps' must be 'raise', 'interpolate' or 'keep'"),
     ("[scenario.controller]\nlandmark_weights = 3", "'controller.landmark_weights' must be a table of numbers"),
     ('[scenario.controller]\nactivation_weight = "big"', "'controller.activation_weight' must be a number"),
