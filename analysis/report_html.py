@@ -48,9 +48,12 @@ def _table(path: Path, value_format: str = "{:.1f}") -> str:
     if not path.is_file():
         return "<p class='small'>(not written)</p>"
     frame = pd.read_csv(path)
-    frame = frame.fillna("")
-    return frame.to_html(index=False, border=0, escape=True,
-                         float_format=lambda v: value_format.format(v))
+    for column in frame.columns:  # numbers formatted, missing values blank
+        if pd.api.types.is_float_dtype(frame[column]):
+            frame[column] = [("" if pd.isna(v) else value_format.format(v)) for v in frame[column]]
+        else:
+            frame[column] = frame[column].astype(object).where(frame[column].notna(), "")
+    return frame.to_html(index=False, border=0, escape=True)
 
 
 def _verdict(folder: Path) -> str:
