@@ -51,6 +51,7 @@ __all__ = [
     "GRID_STEP_DEG",
     "JRF_DIFFERENCE_COLUMNS",
     "JRF_DIFFERENCE_FILE",
+    "OUTCOME_COLUMNS",
     "REFERENCE_SCENARIO",
     "ROM_COLUMNS",
     "ROM_FILE",
@@ -58,6 +59,7 @@ __all__ = [
     "jrf_difference_table",
     "mean_jrf_difference_pct",
     "rom_table",
+    "scenario_outcomes",
     "write_tables",
 ]
 
@@ -214,3 +216,34 @@ def write_tables(
     else:  # an earlier study's table must not pass for this one's
         (out / JRF_DIFFERENCE_FILE).unlink(missing_ok=True)
     return written
+
+
+#: The outcome columns of :func:`scenario_outcomes` (a sweep's ``sweep.csv``), in order.
+OUTCOME_COLUMNS = ("rom_deg", "mean_jrf_N", "mean_jrf_bw_pct", "peak_jrf_N", "peak_jrf_bw_pct", "stable_fraction",
+                   "peak_jsf_N", "max_upward_rotation_deg")
+
+
+def scenario_outcomes(timeseries: pd.DataFrame, *, tolerance_deg: float = DEFAULT_TOLERANCE_DEG) -> dict[str, float]:
+    """One run's outcomes over its tracked raise (:func:`flexion_curve`, as the study's figures and tables):
+    ROM (deg), mean and peak |JRF| (N and %BW), the stable fraction of the raise, the peak shear (N) and the
+    largest scapular upward rotation (deg); NaN where the run tracked no raise.
+
+    >>> from shoulder_drake.analysis.synthetic import synthetic_timeseries
+    >>> out = scenario_outcomes(synthetic_timeseries())
+    >>> list(out) == list(OUTCOME_COLUMNS), out["stable_fraction"] <= 1.0
+    (True, True)
+    """
+    out = {"rom_deg": rom_from_timeseries(timeseries, tolerance_deg=tolerance_deg)}
+    _, jrf = flexion_curve(timeseries, "jrf_N")
+    _, bw = flexion_curve(timeseries, "jrf_bw_pct")
+    _, stable = flexion_curve(timeseries, "stable")
+    _, jsf = flexion_curve(timeseries, "jsf_N")
+    _, up = flexion_curve(timeseries, "scapula_upward_rotation_deg")
+
+    def stat(values, fn):
+        return float(fn(values)) if len(values) else float("nan")
+
+    out.update(mean_jrf_N=stat(jrf, np.mean), mean_jrf_bw_pct=stat(bw, np.mean), peak_jrf_N=stat(jrf, np.max),
+               peak_jrf_bw_pct=stat(bw, np.max), stable_fraction=stat(np.asarray(stable, float), np.mean),
+               peak_jsf_N=stat(jsf, np.max), max_upward_rotation_deg=stat(up, np.max))
+    return out

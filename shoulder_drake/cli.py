@@ -198,6 +198,15 @@ def validate(args: argparse.Namespace) -> int:
     return _validate_into(out)
 
 
+def sweep(args: argparse.Namespace) -> int:
+    from shoulder_drake.analysis.study_io import STATUS_OK
+    from shoulder_drake.study.sweep import run_sweep
+
+    table = run_sweep(args.config, args.out, workers=args.workers, dask_address=args.dask, dask_local=args.dask_local,
+                      resume=not args.no_resume, case_index=args.case_index)
+    return 0 if (table["status"] == STATUS_OK).all() else 1
+
+
 def _replays(run_dir) -> None:
     """Write the replays of a run and say where (a failure is reported, the run stands)."""
     try:
@@ -300,6 +309,20 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default: validation)")
     scenario_options(va)
     va.set_defaults(func=validate)
+
+    sw = sub.add_parser("sweep", help="run an implant design sweep (many scenarios from one file), resumable")
+    sw.add_argument("--config", required=True, help="the sweep file (TOML: [base], [grid], [[cases]])")
+    sw.add_argument("--out", required=True, help="the sweep folder (started again: runs only the missing or failed cases)")
+    sw.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    engine = sw.add_mutually_exclusive_group()
+    engine.add_argument("--dask", default=None, metavar="SCHEDULER_ADDRESS",
+                        help="run the cases on a Dask distributed cluster (pip install 'shoulder-drake[dask]')")
+    engine.add_argument("--dask-local", dest="dask_local", type=int, default=None, metavar="N",
+                        help="run them on a local Dask cluster of N worker processes")
+    sw.add_argument("--no-resume", action="store_true", help="run every case again")
+    sw.add_argument("--case-index", dest="case_index", type=int, default=None, metavar="K",
+                    help="run only case K (1-based; a job array's task), write nothing else")
+    sw.set_defaults(func=sweep)
 
     rp = sub.add_parser("replay", help="write each scenario's replay.html (open offline in a browser) from its "
                                        "recorded replay.npz")

@@ -39,7 +39,7 @@ from shoulder_drake.study.preparation import preparation_key, prepare
 from shoulder_drake.study.scenario import Scenario
 from shoulder_drake.study.progress import Progress, ProgressBoard
 from shoulder_drake.study.recording import ReplayRecorder
-from shoulder_drake.study.workers import ProcessRunner, report_progress
+from shoulder_drake.study.workers import ProcessRunner, report_progress, single_threaded_blas
 
 #: Divergence limits (m), physical arguments: 20 mm of the scapula's contact into the thorax ellipsoid takes
 #: 10 kN at the contact's 5e5 N/m (sdf/shoulder.sdf), 15x body weight, far beyond any load of an arm raise, so
@@ -403,46 +403,39 @@ def run_study(scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 
     # cores, each scenario's peak memory is its own, and a worker that dies fails its own task only
     # (shoulder_drake.study.workers). The children inherit the BLAS settings from the environment,
     # which is restored afterwards.
-    blas = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {var: os.environ.get(var) for var in blas}
-    os.environ.update({var: "1" for var in blas})
-    for s in scenarios:  # an earlier run's log must not pass for this one's (also if this one never starts)
-        (out / s.name / "timeseries.csv").unlink(missing_ok=True)
-    try:
-        runner = ProcessRunner(workers, on_progress=board.update)
-        tasks = {}
-        for k, group in enumerate(groups.values()):  # each group's set-up first, its scenarios when it is done
-            tasks[("set-up", k)] = group
-            runner.submit(("set-up", k), prepare, group[0])
-        for key, ok, value in runner.finished():
-            task = tasks.pop(key)
-            if key[0] == "set-up":
-                # not ok: bad input (a motion file, a muscle data file) or a dead worker; its scenarios fail
-                preparation, error = (value, None) if ok else (None, value)
-                record = {"scenarios": [s.name for s in task], "error": error,
-                          "wall_time_s": preparation.wall_time_s if preparation is not None else None}
-                preparations[key[1]] = record
-                prep_line(record)
-                for s in task:
-                    if preparation is None:
-                        r = ScenarioResult(s.name, STATUS_FAILED, 0.0, 0.0, f"preparation failed: {error}")
-                        results[r.name] = r
-                        line(r)
-                    else:
-                        tasks[("scenario", s.name)] = s
-                        runner.submit(("scenario", s.name), _worker, s, str(out), preparation)
-                continue
-            # a scenario; not ok: its worker process died (a C++ abort, out of memory, ...), the others go on
-            r = value if ok else ScenarioResult(task.name, STATUS_FAILED, 0.0, 0.0, value)
-            results[r.name] = r
-            line(r)
-    finally:
-        board.close()
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value
+    with single_threaded_blas():
+        for s in scenarios:  # an earlier run's log must not pass for this one's (also if this one never starts)
+            (out / s.name / "timeseries.csv").unlink(missing_ok=True)
+        try:
+            runner = ProcessRunner(workers, on_progress=board.update)
+            tasks = {}
+            for k, group in enumerate(groups.values()):  # each group's set-up first, its scenarios when it is done
+                tasks[("set-up", k)] = group
+                runner.submit(("set-up", k), prepare, group[0])
+            for key, ok, value in runner.finished():
+                task = tasks.pop(key)
+                if key[0] == "set-up":
+                    # not ok: bad input (a motion file, a muscle data file) or a dead worker; its scenarios fail
+                    preparation, error = (value, None) if ok else (None, value)
+                    record = {"scenarios": [s.name for s in task], "error": error,
+                              "wall_time_s": preparation.wall_time_s if preparation is not None else None}
+                    preparations[key[1]] = record
+                    prep_line(record)
+                    for s in task:
+                        if preparation is None:
+                            r = ScenarioResult(s.name, STATUS_FAILED, 0.0, 0.0, f"preparation failed: {error}")
+                            results[r.name] = r
+                            line(r)
+                        else:
+                            tasks[("scenario", s.name)] = s
+                            runner.submit(("scenario", s.name), _worker, s, str(out), preparation)
+                    continue
+                # a scenario; not ok: its worker process died (a C++ abort, out of memory, ...), the others go on
+                r = value if ok else ScenarioResult(task.name, STATUS_FAILED, 0.0, 0.0, value)
+                results[r.name] = r
+                line(r)
+        finally:
+            board.close()
     summary = {
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "versions": _versions(),

@@ -273,6 +273,15 @@ def _scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scena
         raise ScenarioError(f"{where}: {str(err).removeprefix(f'scenario {name!r}: ')}") from None
 
 
+def scenario_from_table(table: dict[str, Any], where: str, base: Path) -> Scenario:
+    """A scenario from one ``[[scenario]]`` table (the fields of a scenario file; paths relative to ``base``).
+
+    Raises:
+        ScenarioError: a bad field, named with ``where``.
+    """
+    return _scenario_from_table(table, where, base)
+
+
 def _implant(table: dict[str, Any], where: str) -> ReverseImplant | None:
     """The ``implant`` table (its fields as :class:`~shoulder_drake.skeleton.model.ReverseImplant`'s; those
     not given are the study's), or None without one."""

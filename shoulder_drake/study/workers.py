@@ -19,9 +19,11 @@ without a result, and only its task fails, with the exit code (and signal) in th
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import traceback
 from collections import deque
+from contextlib import contextmanager
 from multiprocessing.connection import wait
 from typing import Any, Callable, Hashable, Iterator
 
@@ -52,6 +54,26 @@ def _child(conn, fn: Callable, args: tuple) -> None:
     except Exception as err:  # e.g. a result that cannot be pickled: say so rather than die silently
         conn.send((False, f"the worker's result could not be sent: {type(err).__name__}: {err}"))
     conn.close()
+
+
+#: The BLAS thread settings a worker process inherits from the parent's environment.
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def single_threaded_blas():
+    """Within the block, processes started inherit single-threaded BLAS (the numbers then do not depend on
+    the number of workers, and the workers do not compete for the cores); the environment is restored after."""
+    saved = {var: os.environ.get(var) for var in BLAS_THREAD_VARIABLES}
+    os.environ.update({var: "1" for var in BLAS_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def exit_description(code: int | None) -> str:
