@@ -131,3 +131,16 @@ def test_the_dask_engine_gives_the_same_table(uninterrupted, tmp_path):
     config, table = uninterrupted
     dask = run_sweep(config, tmp_path / "out", dask_local=2)
     pd.testing.assert_frame_equal(_comparable(dask), _comparable(table))
+
+
+def test_one_case_by_index_as_a_job_arrays_task(uninterrupted, tmp_path):
+    config, table = uninterrupted
+    out = tmp_path / "out"
+    one = run_sweep(config, out, case_index=2)
+    cases, _ = load_sweep(config)
+    assert list(one["id"]) == [cases[1].id] and (out / "cases" / cases[1].id / "case.json").is_file()
+    assert not (out / SWEEP_CSV).exists()  # a task writes its case only
+    expected = table.set_index("case").loc[cases[1].id, "mean_jrf_N"]
+    assert one["mean_jrf_N"].iloc[0] == expected
+    with pytest.raises(SweepError, match=r"case index 9 out of 1\.\.4"):
+        run_sweep(config, out, case_index=9)
