@@ -348,14 +348,6 @@ def _per_body(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor: floa
     return CouplingLines(body, p, e, k, v)
 
 
-def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
-    """(n, 3, 3) the part of each symmetric block that :func:`_eigen_lines` turns into lines: its
-    eigen-directions with h² k above ``min_line_mass``."""
-    w, V = np.linalg.eigh(K)
-    w = np.where(w * h * h > min_line_mass, w, 0.0)
-    return (V * w[:, None, :]) @ V.transpose(0, 2, 1)
-
-
 def _zero_diagonal_basis_loop(C: NDArray) -> NDArray:
     """An orthogonal Q with Qᵀ C Q of zero diagonal, for a symmetric C of (near) zero trace: plane rotations,
     each zeroing one diagonal entry against one of the other sign (the last entry is then the trace).
