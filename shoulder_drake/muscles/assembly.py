@@ -194,8 +194,8 @@ def mesh_segments(model, *, resolution: tuple[int, int] = DEFAULT_RESOLUTION, mu
     Args:
         model, resolution, muscles_path, sigma_max, settings: as for :func:`assemble_muscles` (the settings'
             ``thickness_rule``).
-        compiled_drape: drape with the compiled kernel (:func:`~shoulder_drake.muscles.mesh.drape_compiled`,
-            numba) rather than the numpy reference :func:`~shoulder_drake.muscles.mesh.drape` (~6-9 s at
+        compiled_drape: drape with the compiled kernel (:func:`~shoulder_drake.muscles.drape.drape_compiled`,
+            numba) rather than the numpy reference :func:`~shoulder_drake.muscles.drape.drape` (~6-9 s at
             9 x 17); the meshes are the same bit for bit (tests/muscles/test_mesh_batch.py).
 
     Returns:

@@ -6,12 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shoulder_drake.muscles.mesh import (
-    DRAPE_CLEARANCE,
-    loft_segment,
-    resample_polyline,
-    triangulate_grid,
-)
+from shoulder_drake.muscles.drape import DRAPE_CLEARANCE
+from shoulder_drake.muscles.mesh import loft_segment, resample_polyline, triangulate_grid
 from shoulder_drake.muscles.wrap import WrapSet, WrapSurface, penetration
 
 ORIGIN = np.array([[-0.1, 0.02, -0.01], [-0.1, 0.02, 0.0], [-0.1, 0.02, 0.01]])

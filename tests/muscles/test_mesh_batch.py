@@ -1,5 +1,5 @@
-"""The compiled drape (:func:`shoulder_drake.muscles.mesh.drape_compiled`, used by ``mesh_segments``) gives the
-meshes of the numpy reference (:func:`shoulder_drake.muscles.mesh.drape`) bit for bit: on the shoulder model's
+"""The compiled drape (:func:`shoulder_drake.muscles.drape.drape_compiled`, used by ``mesh_segments``) gives the
+meshes of the numpy reference (:func:`shoulder_drake.muscles.drape.drape`) bit for bit: on the shoulder model's
 19 segments, and on synthetic cases reaching every branch of the projection (sphere, cylinder and its ends,
 ellipsoid near and deep, a node at a surface's centre, overlapping surfaces, posed surfaces, via rows, the
 iteration limit)."""
@@ -14,7 +14,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from shoulder_drake.muscles import kernels
 from shoulder_drake.muscles.assembly import mesh_segments
-from shoulder_drake.muscles.mesh import drape, drape_compiled, loft_segment
+from shoulder_drake.muscles.drape import drape, drape_compiled
+from shoulder_drake.muscles.mesh import loft_segment
 from shoulder_drake.muscles.wrap import WrapSet, WrapSurface
 from shoulder_drake.skeleton.model import build_model
 
@@ -137,6 +138,6 @@ def test_compiled_path_is_in_use():
     # the comparisons above compare two different implementations only where numba is available
     if not kernels.AVAILABLE:
         pytest.skip("numba unavailable or disabled: drape_compiled falls back to drape")
-    from shoulder_drake.muscles import mesh
+    from shoulder_drake.muscles import drape as drape_module
 
-    assert hasattr(mesh._drape_kernel, "signatures")
+    assert hasattr(drape_module._drape_kernel, "signatures")
