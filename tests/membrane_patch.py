@@ -46,3 +46,27 @@ def assert_uniaxial_transmission(model, st, lam, a, w):
     # the isotropic matrix adds about E (lambda - 1) t w; with it the agreement is much tighter
     assert F_ins[0] == pytest.approx(expected + MATRIX_YOUNG * (lam - 1.0) * THICK * w, rel=2e-3)
     assert np.abs(F_ins[1:]).max() < 1e-6 * expected
+
+
+def three_strips():
+    """Three strips, each draped over its own surface: a sphere, a tilted ellipsoid and a cylinder.
+
+    Returns (segment specs (muscles m0, m1, m2), surfaces, R_WS (3, 3, 3), p_WS (3, 3))."""
+    from scipy.spatial.transform import Rotation
+
+    from shoulder_drake.muscles.membranes import SegmentSpec
+    from shoulder_drake.muscles.wrap import WrapSurface
+
+    surf = WrapSet.from_surfaces([WrapSurface("sphere", (0.035,), "ball"),
+                                  WrapSurface("ellipsoid", (0.05, 0.035, 0.04), "egg"),
+                                  WrapSurface("cylinder", (0.03, 0.05), "drum")])
+    R = np.stack([np.eye(3), Rotation.from_rotvec([0.2, 0.1, 0.3]).as_matrix(),
+                  Rotation.from_rotvec([0.0, 0.3, 0.0]).as_matrix()])
+    p = np.array([[0.0, 0.0, 0.0], [0.01, 0.2, 0.0], [0.0, 0.4, 0.0]])
+    specs = []
+    for k, (y0, sid) in enumerate([(0.03, 0), (0.23, 1), (0.42, 2)]):
+        mesh = loft_segment([[-0.1, y0, -0.01], [-0.1, y0 - 0.005, 0.01]],
+                            [[0.09, y0, -0.008], [0.1, y0 + 0.004, 0.012]], 4, 16,
+                            surfaces=surf, surface_ids=[sid], R_WS=R, p_WS=p)
+        specs.append(SegmentSpec(f"seg{k}", mesh, thickness=THICK, wrap_surfaces=(sid,), muscle=f"m{k}"))
+    return specs, surf, R, p

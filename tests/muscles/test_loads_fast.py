@@ -8,7 +8,6 @@ from dataclasses import fields
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from shoulder_drake.muscles.integrator import step
 from shoulder_drake.muscles.loads import (
@@ -21,11 +20,9 @@ from shoulder_drake.muscles.loads import (
     membrane_loads,
 )
 from shoulder_drake.muscles.membranes import SegmentSpec, build_model, rest_state
-from shoulder_drake.muscles.mesh import loft_segment
 from shoulder_drake.muscles.settings import MembraneSettings
-from shoulder_drake.muscles.wrap import WrapSet, WrapSurface
 
-from membrane_patch import NO_POSE, NO_SURF, THICK, strip_mesh
+from membrane_patch import NO_POSE, NO_SURF, THICK, strip_mesh, three_strips
 
 REL = 1e-12  # relative to the largest entry of each array
 
@@ -45,25 +42,9 @@ def assert_loads_equal(new: MembraneLoads, ref: MembraneLoads) -> None:
             assert np.abs(a - b).max(initial=0.0) <= REL * scale, f.name
 
 
-def _surfaces():
-    surf = WrapSet.from_surfaces([WrapSurface("sphere", (0.035,), "ball"),
-                                  WrapSurface("ellipsoid", (0.05, 0.035, 0.04), "egg"),
-                                  WrapSurface("cylinder", (0.03, 0.05), "drum")])
-    R = np.stack([np.eye(3), Rotation.from_rotvec([0.2, 0.1, 0.3]).as_matrix(),
-                  Rotation.from_rotvec([0.0, 0.3, 0.0]).as_matrix()])
-    p = np.array([[0.0, 0.0, 0.0], [0.01, 0.2, 0.0], [0.0, 0.4, 0.0]])
-    return surf, R, p
-
-
 def _model(settings: MembraneSettings):
     """Three segments, each draped over its own surface (sphere, tilted ellipsoid, cylinder)."""
-    surf, R, p = _surfaces()
-    specs = []
-    for k, (y0, sid) in enumerate([(0.03, 0), (0.23, 1), (0.42, 2)]):
-        mesh = loft_segment([[-0.1, y0, -0.01], [-0.1, y0 - 0.005, 0.01]],
-                            [[0.09, y0, -0.008], [0.1, y0 + 0.004, 0.012]], 4, 16,
-                            surfaces=surf, surface_ids=[sid], R_WS=R, p_WS=p)
-        specs.append(SegmentSpec(f"seg{k}", mesh, thickness=THICK, wrap_surfaces=(sid,), muscle=f"m{k}"))
+    specs, surf, R, p = three_strips()
     return build_model(specs, surf, settings=settings), R, p
 
 

@@ -15,7 +15,8 @@ from shoulder_drake.muscles.mesh import loft_segment
 from shoulder_drake.muscles.settings import MembraneSettings
 from shoulder_drake.muscles.wrap import WrapSet, WrapSurface, penetration
 
-from membrane_patch import NO_POSE, NO_SURF, THICK, assert_uniaxial_transmission, hold_and_settle, strip_mesh
+from membrane_patch import (NO_POSE, NO_SURF, THICK, assert_uniaxial_transmission, hold_and_settle, strip_mesh,
+                            three_strips)
 
 
 # (lambda, a): active plateau, ascending limb, mixed, passive exponential branch only,
@@ -74,21 +75,7 @@ def test_wrap_resultant_matches_the_string_model(kind):
 
 
 def _multi_model():
-    """Two segments over a sphere and an ellipsoid (tilted), a third over a cylinder."""
-    from scipy.spatial.transform import Rotation
-    surf = WrapSet.from_surfaces([WrapSurface("sphere", (0.035,), "ball"),
-                                  WrapSurface("ellipsoid", (0.05, 0.035, 0.04), "egg"),
-                                  WrapSurface("cylinder", (0.03, 0.05), "drum")])
-    R = np.stack([np.eye(3), Rotation.from_rotvec([0.2, 0.1, 0.3]).as_matrix(),
-                  Rotation.from_rotvec([0.0, 0.3, 0.0]).as_matrix()])
-    p = np.array([[0.0, 0.0, 0.0], [0.01, 0.2, 0.0], [0.0, 0.4, 0.0]])
-    specs = []
-    for k, (y0, sid, muscle) in enumerate([(0.03, 0, "m0"), (0.23, 1, "m1"), (0.42, 2, "m2")]):
-        mesh = loft_segment([[-0.1, y0, -0.01], [-0.1, y0 - 0.005, 0.01]],
-                            [[0.09, y0, -0.008], [0.1, y0 + 0.004, 0.012]], 4, 16,
-                            surfaces=surf, surface_ids=[sid], R_WS=R, p_WS=p)
-        specs.append(SegmentSpec(f"seg{k}", mesh, thickness=THICK, wrap_surfaces=(sid,), muscle=muscle))
-    return specs, surf, R, p
+    return three_strips()
 
 
 def test_settle_stops_when_the_forces_on_the_bones_have_settled():

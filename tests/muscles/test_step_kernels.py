@@ -19,6 +19,8 @@ from shoulder_drake.muscles.settings import MembraneSettings
 from shoulder_drake.muscles.wrap import WrapSet, WrapSurface
 from shoulder_drake.skeleton.model import build_model as build_skeleton
 
+from membrane_patch import three_strips
+
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed (or SHOULDER_DRAKE_NUMBA=0)")
 
 THICK = 0.01
@@ -113,18 +115,8 @@ def test_the_compiled_glue_is_bit_identical_on_the_assembly(assembly, monkeypatc
 
 
 def _multi_model(**kwargs):
-    """Three strips over a sphere, a tilted ellipsoid and a cylinder (as in test_membranes)."""
-    surf = WrapSet.from_surfaces([WrapSurface("sphere", (0.035,), "ball"),
-                                  WrapSurface("ellipsoid", (0.05, 0.035, 0.04), "egg"),
-                                  WrapSurface("cylinder", (0.03, 0.05), "drum")])
-    R = np.stack([np.eye(3), _rotation([0.2, 0.1, 0.3], 1.0), _rotation([0.0, 0.3, 0.0], 1.0)])
-    p = np.array([[0.0, 0.0, 0.0], [0.01, 0.2, 0.0], [0.0, 0.4, 0.0]])
-    specs = []
-    for k, (y0, sid) in enumerate([(0.03, 0), (0.23, 1), (0.42, 2)]):
-        mesh = loft_segment([[-0.1, y0, -0.01], [-0.1, y0 - 0.005, 0.01]],
-                            [[0.09, y0, -0.008], [0.1, y0 + 0.004, 0.012]], 4, 16,
-                            surfaces=surf, surface_ids=[sid], R_WS=R, p_WS=p)
-        specs.append(SegmentSpec(f"seg{k}", mesh, thickness=THICK, wrap_surfaces=(sid,), muscle=f"m{k}"))
+    """Three strips over a sphere, a tilted ellipsoid and a cylinder (tests/membrane_patch.py)."""
+    specs, surf, R, p = three_strips()
     return build_model(specs, surf, **kwargs), R, p
 
 
