@@ -85,7 +85,7 @@ def case_id(table: dict) -> str:
     return hashlib.sha1(_canonical(table).encode()).hexdigest()[:12]
 
 
-def _set(table: dict, key: str, value: Any, where: str, base: dict) -> None:
+def _set(table: dict, key: str, value: Any, where: str) -> None:
     if key in IMPLANT_SCALARS:
         field, index, sign = IMPLANT_SCALARS[key]
         if not isinstance(value, (int, float)) or isinstance(value, bool):
@@ -136,7 +136,7 @@ def load_sweep(path: str | os.PathLike) -> tuple[list[Case], dict]:
         where = f"{path} case {k + 1} ({_canonical(params)})"
         table = copy.deepcopy(base)
         for key, value in params.items():
-            _set(table, key, value, where, base)
+            _set(table, key, value, where)
         table.pop("name", None)
         cid = case_id(table)
         if cid in seen:
@@ -346,9 +346,8 @@ def sweep_table(out: Path, cases: list[Case]) -> pd.DataFrame:
         row["error"] = (str(record.get("error")).splitlines()[0] if record.get("error") else "")
         rows.append(row)
     table = pd.DataFrame(rows)
-    for key in ("torn",):
-        if key in table:
-            table[key] = table[key].replace("", "intact")
+    if "torn" in table:  # no tear: the cuff is intact
+        table["torn"] = table["torn"].replace("", "intact")
     return table
 
 
