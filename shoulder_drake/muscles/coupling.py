@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shoulder_drake.muscles import kernels
+from shoulder_drake.muscles import coupling_kernels, kernels
 from shoulder_drake.muscles.basis import cross3
 from shoulder_drake.muscles.element_forces import evaluate
 from shoulder_drake.muscles.elements import line_stretch
@@ -147,6 +147,9 @@ class CouplingModel:
         keys = np.stack([model.attached_segment, model.attached_end, self.attached_body], axis=1)[self._att_use]
         _, self._att_first, self._att_group = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         self._att_group = self._att_group.ravel()
+        # the wrap pairs whose surface is not on a skipped body
+        self._pair_use = (None if self.surface_body is None
+                          else ~np.isin(self.surface_body[model.pair_surface], self.skip))
 
     def attachment_stiffness(self, x: ArrayLike, activation: ArrayLike, h: float, *, stiffness: str = "psd",
                              symmetric: bool = True, line_stretch_: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -225,7 +228,7 @@ class CouplingModel:
                 nrm = nrm[pairs]
             else:
                 pairs, nrm = np.asarray(contacts[0], dtype=np.int64), np.asarray(contacts[1], dtype=float)
-            keep = ~np.isin(self.surface_body[m.pair_surface[pairs]], self.skip)
+            keep = self._pair_use[pairs]
             on, n = pairs[keep], nrm[keep]
             s = m.pair_surface[on]
             pts = x[m.pair_node[on]]
@@ -240,7 +243,10 @@ class CouplingModel:
         for b, pts, vel, Kb, (first, group) in groups:
             if not len(b):
                 continue
-            if self.lump:
+            if self.lump and kernels.AVAILABLE:  # the same operations compiled (coupling_kernels)
+                first, pts, vel, Kb = coupling_kernels.halve_and_lump(group, len(first), pts, vel, Kb)
+                b = b[first]
+            elif self.lump:
                 first, group = _halves(group, len(first), pts, Kb)
                 pts, vel, Kb = _lump(group, len(first), pts, vel, Kb)
                 b = b[first]
