@@ -27,6 +27,9 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from shoulder_drake.skeleton import isb
 
+#: The landmarks of the thorax, scapula and humerus frames, all the angles need (not the clavicle's SC, AC).
+_ANGLE_LANDMARKS = ("IJ", "C7", "PX", "T8", "AA", "TS", "AI", "GH", "EM", "EL")
+
 
 class JointLoadMonitor(LeafSystem):
     """Joint-load and angle outputs of a :class:`~shoulder_drake.skeleton.model.ShoulderModel`.
@@ -69,9 +72,10 @@ class JointLoadMonitor(LeafSystem):
         """The model's landmarks, in the order of ``landmarks_W``."""
         return tuple(self._landmarks)
 
-    def _positions(self, context) -> dict[str, np.ndarray]:
+    def _positions(self, context, names=None) -> dict[str, np.ndarray]:
         poses = self._poses_port.Eval(context)
-        return {name: poses[b] @ p for name, (b, p) in self._landmarks.items()}
+        landmarks = self._landmarks
+        return {name: poses[landmarks[name][0]] @ landmarks[name][1] for name in (names or landmarks)}
 
     def _calc_landmarks(self, context, out) -> None:
         out.SetFromVector(np.concatenate(list(self._positions(context).values())))
@@ -95,7 +99,7 @@ class JointLoadMonitor(LeafSystem):
 
     def _calc_angles(self, context) -> tuple[float, float, float]:
         """(humerothoracic elevation, scapular upward rotation, plane of elevation), rad."""
-        angles = isb.isb_angles(self._positions(context))
+        angles = isb.isb_angles(self._positions(context, _ANGLE_LANDMARKS))
         return (float(angles["humerothoracic_elevation"]), float(angles["scapular_upward_rotation"]),
                 float(angles["ht_plane_of_elevation"]))
 

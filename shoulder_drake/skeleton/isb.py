@@ -57,10 +57,18 @@ class LandmarkGeometryError(ValueError):
 
 
 def _unit(v: np.ndarray, what: str) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    if np.any(n < 1e-12):
+    n = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm's arithmetic, without its checks
+    if (n < 1e-12).any():
         raise LandmarkGeometryError(f"{what}: zero-length axis (coincident or collinear landmarks)")
     return v / n
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` over the last axis (..., 3), bit for bit ``np.cross`` (its products and differences, in its
+    order) without its axis handling, which costs more than the arithmetic on single vectors."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _frame(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -82,9 +90,9 @@ def thorax_frame(ij: np.ndarray, c7: np.ndarray, pxt8: np.ndarray) -> tuple[np.n
     ij, c7, pxt8 = (np.asarray(a, dtype=float) for a in (ij, c7, pxt8))
     ijc7 = 0.5 * (ij + c7)
     y = _unit(ijc7 - pxt8, "thorax Y (mid(PX,T8) -> mid(IJ,C7))")
-    z = _unit(np.cross(c7 - ij, pxt8 - ij), "thorax Z (normal to IJ, C7, mid(PX,T8))")
-    x = _unit(np.cross(y, z), "thorax X")
-    z = np.cross(x, y)
+    z = _unit(_cross(c7 - ij, pxt8 - ij), "thorax Z (normal to IJ, C7, mid(PX,T8))")
+    x = _unit(_cross(y, z), "thorax X")
+    z = _cross(x, y)
     return _frame(x, y, z), ij.copy()
 
 
@@ -101,8 +109,8 @@ def clavicle_frame(sc: np.ndarray, ac: np.ndarray, R_WT: np.ndarray) -> tuple[np
     """
     sc, ac = np.asarray(sc, dtype=float), np.asarray(ac, dtype=float)
     z = _unit(ac - sc, "clavicle Z (SC -> AC)")
-    x = _unit(np.cross(np.asarray(R_WT)[..., :, 1], z), "clavicle X (Y_thorax × Z)")
-    y = np.cross(z, x)
+    x = _unit(_cross(np.asarray(R_WT)[..., :, 1], z), "clavicle X (Y_thorax × Z)")
+    y = _cross(z, x)
     return _frame(x, y, z), sc.copy()
 
 
@@ -119,9 +127,9 @@ def scapula_frame(aa: np.ndarray, ts: np.ndarray, ai: np.ndarray) -> tuple[np.nd
     """
     aa, ts, ai = (np.asarray(a, dtype=float) for a in (aa, ts, ai))
     z = _unit(aa - ts, "scapula Z (TS -> AA)")
-    x = _unit(np.cross(ts - ai, aa - ai), "scapula X (normal to AI, AA, TS)")
+    x = _unit(_cross(ts - ai, aa - ai), "scapula X (normal to AI, AA, TS)")
     x = _unit(x - np.sum(x * z, axis=-1, keepdims=True) * z, "scapula X")
-    y = np.cross(z, x)
+    y = _cross(z, x)
     return _frame(x, y, z), aa.copy()
 
 
@@ -138,8 +146,8 @@ def humerus_frame(gh: np.ndarray, em: np.ndarray, el: np.ndarray) -> tuple[np.nd
     """
     gh, em, el = (np.asarray(a, dtype=float) for a in (gh, em, el))
     y = _unit(gh - 0.5 * (em + el), "humerus Y (mid(EL,EM) -> GH)")
-    x = _unit(np.cross(y, el - em), "humerus X (normal to EL, EM, GH)")
-    z = np.cross(x, y)
+    x = _unit(_cross(y, el - em), "humerus X (normal to EL, EM, GH)")
+    z = _cross(x, y)
     return _frame(x, y, z), gh.copy()
 
 
