@@ -49,7 +49,8 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from shoulder_drake.muscles.assembly import MuscleAssembly, body_poses
-from shoulder_drake.muscles.basis import ActivationBasis, cross3, externally_applied_forces, point_force_to_spatial
+from shoulder_drake.muscles.basis import ActivationBasis, externally_applied_forces, point_force_to_spatial
+from shoulder_drake.skeleton.vectors import cross3
 from shoulder_drake.muscles.coupling import CouplingLines, CouplingModel
 from shoulder_drake.muscles.integrator import step, surface_point_velocity
 from shoulder_drake.muscles.loads import MembraneLoads, diagnostics, membrane_loads, wrap_reaction_split

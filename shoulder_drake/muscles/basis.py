@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoulder_drake.skeleton.vectors import cross3
+
 
 @dataclass(frozen=True)
 class ActivationBasis:
@@ -139,19 +141,6 @@ def _shared_push(node: np.ndarray, n: np.ndarray, active_normal: np.ndarray, pus
     li, lj = np.maximum(li, 0.0), np.maximum(lj, 0.0)
     out = push.copy()
     out[i], out[j] = li, lj
-    return out
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays (``np.cross`` without its per-call overhead).
-
-    >>> cross3(np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])).tolist()
-    [[0.0, 0.0, 1.0]]
-    """
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 

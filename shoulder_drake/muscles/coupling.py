@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shoulder_drake.muscles import coupling_kernels, kernels
-from shoulder_drake.muscles.basis import cross3
+from shoulder_drake.skeleton.vectors import cross3
 from shoulder_drake.muscles.element_forces import evaluate
 from shoulder_drake.muscles.elements import line_stretch
 from shoulder_drake.muscles.integrator import contact_stiffness_factor

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solveh_banded
 from scipy.sparse.linalg import splu
 
-from shoulder_drake.muscles.basis import cross3
+from shoulder_drake.skeleton.vectors import cross3
 from shoulder_drake.muscles import kernels, step_kernels
 from shoulder_drake.muscles.element_forces import _compiled_laws, _kernel_parameters, assemble_forces, evaluate
 from shoulder_drake.muscles.elements import line_stretch

@@ -16,13 +16,14 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from shoulder_drake.muscles.basis import cross3, wrap_reactions_per_activation
+from shoulder_drake.muscles.basis import wrap_reactions_per_activation
 from shoulder_drake.muscles.element_forces import assemble_forces, evaluate
 from shoulder_drake.muscles.elements import MembraneElements, fibre_stretch, line_stretch, subset_elements
 from shoulder_drake.muscles.integrator import axial_matvec, check_inputs, normal_speed_from_surface
 from shoulder_drake.muscles.materials import FibreLaw
 from shoulder_drake.muscles.membranes import MembraneModel, MembraneState
 from shoulder_drake.muscles.wrap import depth_normal
+from shoulder_drake.skeleton.vectors import cross3
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from shoulder_drake.skeleton.vectors import cross3
+
 # Below this |sin| of the middle YXY angle the decomposition is treated as gimbal-locked
 # (numerical guard only; 1e-9 rad of elevation).
 _GIMBAL_EPS = 1e-9
@@ -61,14 +63,6 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
     if (n < 1e-12).any():
         raise LandmarkGeometryError(f"{what}: zero-length axis (coincident or collinear landmarks)")
     return v / n
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a × b`` over the last axis (..., 3), bit for bit ``np.cross`` (its products and differences, in its
-    order) without its axis handling, which costs more than the arithmetic on single vectors."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _frame(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -90,9 +84,9 @@ def thorax_frame(ij: np.ndarray, c7: np.ndarray, pxt8: np.ndarray) -> tuple[np.n
     ij, c7, pxt8 = (np.asarray(a, dtype=float) for a in (ij, c7, pxt8))
     ijc7 = 0.5 * (ij + c7)
     y = _unit(ijc7 - pxt8, "thorax Y (mid(PX,T8) -> mid(IJ,C7))")
-    z = _unit(_cross(c7 - ij, pxt8 - ij), "thorax Z (normal to IJ, C7, mid(PX,T8))")
-    x = _unit(_cross(y, z), "thorax X")
-    z = _cross(x, y)
+    z = _unit(cross3(c7 - ij, pxt8 - ij), "thorax Z (normal to IJ, C7, mid(PX,T8))")
+    x = _unit(cross3(y, z), "thorax X")
+    z = cross3(x, y)
     return _frame(x, y, z), ij.copy()
 
 
@@ -109,8 +103,8 @@ def clavicle_frame(sc: np.ndarray, ac: np.ndarray, R_WT: np.ndarray) -> tuple[np
     """
     sc, ac = np.asarray(sc, dtype=float), np.asarray(ac, dtype=float)
     z = _unit(ac - sc, "clavicle Z (SC -> AC)")
-    x = _unit(_cross(np.asarray(R_WT)[..., :, 1], z), "clavicle X (Y_thorax × Z)")
-    y = _cross(z, x)
+    x = _unit(cross3(np.asarray(R_WT)[..., :, 1], z), "clavicle X (Y_thorax × Z)")
+    y = cross3(z, x)
     return _frame(x, y, z), sc.copy()
 
 
@@ -127,9 +121,9 @@ def scapula_frame(aa: np.ndarray, ts: np.ndarray, ai: np.ndarray) -> tuple[np.nd
     """
     aa, ts, ai = (np.asarray(a, dtype=float) for a in (aa, ts, ai))
     z = _unit(aa - ts, "scapula Z (TS -> AA)")
-    x = _unit(_cross(ts - ai, aa - ai), "scapula X (normal to AI, AA, TS)")
+    x = _unit(cross3(ts - ai, aa - ai), "scapula X (normal to AI, AA, TS)")
     x = _unit(x - np.sum(x * z, axis=-1, keepdims=True) * z, "scapula X")
-    y = _cross(z, x)
+    y = cross3(z, x)
     return _frame(x, y, z), aa.copy()
 
 
@@ -146,8 +140,8 @@ def humerus_frame(gh: np.ndarray, em: np.ndarray, el: np.ndarray) -> tuple[np.nd
     """
     gh, em, el = (np.asarray(a, dtype=float) for a in (gh, em, el))
     y = _unit(gh - 0.5 * (em + el), "humerus Y (mid(EL,EM) -> GH)")
-    x = _unit(_cross(y, el - em), "humerus X (normal to EL, EM, GH)")
-    z = _cross(x, y)
+    x = _unit(cross3(y, el - em), "humerus X (normal to EL, EM, GH)")
+    z = cross3(x, y)
     return _frame(x, y, z), gh.copy()
 
 

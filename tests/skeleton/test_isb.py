@@ -271,11 +271,12 @@ def test_flx01_humerothoracic_elevation(reference):
 def test_cross_and_unit_are_numpys_bit_for_bit():
     """The frames' cross product and normalisation are numpy's arithmetic without its overhead: the same bits."""
     from shoulder_drake.skeleton import isb
+    from shoulder_drake.skeleton.vectors import cross3
     rng = np.random.default_rng(3)
     for shape_a, shape_b in [((3,), (3,)), ((40, 3), (40, 3)), ((4, 1, 3), (1, 5, 3))]:
         a = rng.normal(size=shape_a) * 10.0 ** rng.uniform(-4, 4, size=shape_a[:-1] + (1,))
         b = rng.normal(size=shape_b)
-        assert np.array_equal(isb._cross(a, b), np.cross(a, b))
+        assert np.array_equal(cross3(a, b), np.cross(a, b))
         assert np.array_equal(isb._unit(a, "a"), a / np.linalg.norm(a, axis=-1, keepdims=True))
     with pytest.raises(isb.LandmarkGeometryError, match="zero-length"):
         isb._unit(np.zeros(3), "a")
