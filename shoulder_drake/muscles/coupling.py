@@ -45,13 +45,13 @@ functions below build one per call.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shoulder_drake.muscles import coupling_kernels, kernels
-from shoulder_drake.muscles.coupling_kernels import zero_diagonal_basis as _zero_diagonal_basis
 from shoulder_drake.skeleton.vectors import cross3
 from shoulder_drake.muscles.element_forces import evaluate
 from shoulder_drake.muscles.elements import line_stretch
@@ -297,21 +297,7 @@ def per_body_lines(lines: CouplingLines, rel_floor: float = 1e-12) -> CouplingLi
 
 def _per_body(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor: float = 1e-12) -> CouplingLines:
     """:func:`per_body_lines` of translational stiffness blocks: the PSD (G, 3, 3) blocks ``K`` at points ``p``
-    (G, 3) of bones ``body``, whose points move at ``v`` (G, 3), as at most six lines per bone (compiled,
-    :func:`~shoulder_drake.muscles.coupling_kernels.per_body`, where numba is; else
-    :func:`_per_body_numpy`, the reference)."""
-    if not kernels.AVAILABLE:
-        return _per_body_numpy(body, p, v, K, rel_floor)
-    b, pn, e, k, vn, couple = coupling_kernels.per_body(
-        np.ascontiguousarray(body, dtype=np.int64), np.ascontiguousarray(p, dtype=float),
-        np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(K, dtype=float), float(rel_floor))
-    if couple >= 0:
-        raise FloatingPointError(f"body {couple}: a coupling mode without force (a pure couple): cannot be a line")
-    return CouplingLines(b, pn, e, k, vn) if len(b) else CouplingLines.empty()
-
-
-def _per_body_numpy(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor: float = 1e-12) -> CouplingLines:
-    """:func:`_per_body` in numpy: the reference of the compiled kernel."""
+    (G, 3) of bones ``body``, whose points move at ``v`` (G, 3), as at most six lines per bone."""
     w = np.trace(K, axis1=1, axis2=2)
     use = w > 0.0
     if not use.all():
@@ -368,17 +354,55 @@ def _per_body_numpy(body: NDArray, p: NDArray, v: NDArray, K: NDArray, rel_floor
     return CouplingLines(body, p, e, k, v)
 
 
+def _zero_diagonal_basis_loop(C: NDArray) -> NDArray:
+    """An orthogonal Q with Qᵀ C Q of zero diagonal, for a symmetric C of (near) zero trace: plane rotations,
+    each zeroing one diagonal entry against one of the other sign (the last entry is then the trace).
+    Compiled (numba) where available: C is at most 6 x 6, where numpy's per-call overhead is the whole cost."""
+    n = C.shape[0]
+    A = C.copy()
+    Q = np.eye(n)
+    done = np.zeros(n, dtype=np.bool_)
+    scale = 0.0
+    for r in range(n):
+        for c in range(n):
+            scale = max(scale, abs(C[r, c]))
+    for _ in range(n - 1):
+        i = j = -1
+        for t in range(n):
+            if not done[t]:
+                if i < 0 or A[t, t] > A[i, i]:
+                    i = t
+                if j < 0 or A[t, t] < A[j, j]:
+                    j = t
+        a, dd, bb = A[i, i], A[j, j], A[i, j]
+        if a <= 1e-15 * scale or dd >= -1e-15 * scale:
+            break  # what is left is zero (to rounding)
+        # new A_ii = a cos² + 2 bb cos sin + dd sin² = 0: t = tan θ solves a + 2 bb t + dd t² = 0 (a dd < 0)
+        disc = math.sqrt(bb * bb - a * dd)
+        t1, t2 = (-bb + disc) / dd, (-bb - disc) / dd
+        tt = t1 if abs(t1) <= abs(t2) else t2
+        co = 1.0 / math.sqrt(1.0 + tt * tt)
+        si = tt * co
+        # basis vector i -> co e_i + si e_j, j -> -si e_i + co e_j: the columns of A and Q, then A's rows
+        for r in range(n):
+            ci, cj = A[r, i], A[r, j]
+            A[r, i], A[r, j] = co * ci + si * cj, co * cj - si * ci
+            ci, cj = Q[r, i], Q[r, j]
+            Q[r, i], Q[r, j] = co * ci + si * cj, co * cj - si * ci
+        for c in range(n):
+            ri, rj = A[i, c], A[j, c]
+            A[i, c], A[j, c] = co * ri + si * rj, co * rj - si * ri
+        done[i] = True
+    return Q
+
+
+_zero_diagonal_basis = (kernels.numba.njit(cache=True)(_zero_diagonal_basis_loop) if kernels.numba is not None
+                        else _zero_diagonal_basis_loop)
+
+
 def _positive_part(K: NDArray, h: float, min_line_mass: float) -> NDArray:
     """(n, 3, 3) the part of each symmetric block that :func:`_eigen_lines` turns into lines: its
-    eigen-directions with h² k above ``min_line_mass`` (compiled where numba is; else
-    :func:`_positive_part_numpy`, the reference)."""
-    if kernels.AVAILABLE:
-        return coupling_kernels.positive_part(np.ascontiguousarray(K, dtype=float), float(h), float(min_line_mass))
-    return _positive_part_numpy(K, h, min_line_mass)
-
-
-def _positive_part_numpy(K: NDArray, h: float, min_line_mass: float) -> NDArray:
-    """:func:`_positive_part` in numpy."""
+    eigen-directions with h² k above ``min_line_mass``."""
     w, V = np.linalg.eigh(K)
     w = np.where(w * h * h > min_line_mass, w, 0.0)
     return (V * w[:, None, :]) @ V.transpose(0, 2, 1)
