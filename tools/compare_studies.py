@@ -15,11 +15,13 @@ numpy reference kernel, ``[defaults.membranes] kernel = "numpy"``). Per outcome 
 difference from intact, |JRF| at 30/60/90/120° of the raise pooled, tracked time) it prints the largest
 |AFTER − BEFORE| over the scenarios beside the largest |RERUN − BEFORE|, and passes when every change is
 within the envelope or within the fixed tolerance above (ROM 0.1°, |JRF| 0.5 %BW, mean difference 0.5
-percentage points, tracked time one log period).
+percentage points, tracked time one log period). Several RERUN_DIRs (``--envelope R1 R2``: e.g. one with
+the numpy kernel, one with another BLAS kernel, ``OPENBLAS_CORETYPE=Sandybridge``) pool their spread: the
+envelope is the largest |RERUN − BEFORE| over them.
 
 Usage::
 
-    python tools/compare_studies.py BEFORE_DIR AFTER_DIR [--tolerant | --envelope RERUN_DIR]
+    python tools/compare_studies.py BEFORE_DIR AFTER_DIR [--tolerant | --envelope RERUN_DIR [RERUN_DIR ...]]
 """
 
 from __future__ import annotations
@@ -148,19 +150,25 @@ def study_outcomes(folder: Path) -> pd.DataFrame:
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
-def envelope_report(before: Path, after: Path, rerun: Path) -> tuple[list[str], bool]:
-    """The envelope comparison (module docstring): report lines, and whether AFTER is within it."""
-    b, a, r = study_outcomes(before), study_outcomes(after), study_outcomes(rerun)
-    common = b.index.intersection(a.index).intersection(r.index)
+def envelope_report(before: Path, after: Path, rerun: Path | list[Path]) -> tuple[list[str], bool]:
+    """The envelope comparison (module docstring): report lines, and whether AFTER is within it; ``rerun``
+    one folder or several (their spreads pooled)."""
+    reruns = [rerun] if isinstance(rerun, (str, Path)) else list(rerun)
+    b, a = study_outcomes(before), study_outcomes(after)
+    rs = [study_outcomes(r) for r in reruns]
+    common = b.index.intersection(a.index)
+    for r in rs:
+        common = common.intersection(r.index)
     lines = [f"{'outcome':26s} {'|after-before| max':>18s} {'(scenario)':>22s} {'|rerun-before| max':>19s}  verdict"]
     ok_all = True
     for name, (cols, unit, tol) in OUTCOMES.items():
         cols = list(cols)
         d = (a.loc[common, cols] - b.loc[common, cols]).abs().stack()  # (scenario, column) -> |difference|
-        e = (r.loc[common, cols] - b.loc[common, cols]).abs().stack()
-        # a value on one side only (an angle reached in one run, not the other) must be matched by the rerun
+        e = pd.concat([(r.loc[common, cols] - b.loc[common, cols]).abs().stack() for r in rs])
+        # a value on one side only (an angle reached in one run, not the other) must be matched by a rerun
         one_sided_d = int((a.loc[common, cols].isna() != b.loc[common, cols].isna()).to_numpy().sum())
-        one_sided_e = int((r.loc[common, cols].isna() != b.loc[common, cols].isna()).to_numpy().sum())
+        one_sided_e = max(int((r.loc[common, cols].isna() != b.loc[common, cols].isna()).to_numpy().sum())
+                          for r in rs)
         dmax = float(d.max()) if len(d) else 0.0
         emax = float(e.max()) if len(e) else 0.0
         within = dmax <= max(emax, tol) and one_sided_d <= one_sided_e
@@ -179,8 +187,9 @@ def main(argv=None) -> int:
     parser.add_argument("after", type=Path)
     mode_group = parser.add_mutually_exclusive_group()
     mode_group.add_argument("--tolerant", action="store_true", help="within the stated tolerances, not bit for bit")
-    mode_group.add_argument("--envelope", type=Path, default=None,
-                            help="BEFORE's code rerun with only the rounding changed: compare outcomes against it")
+    mode_group.add_argument("--envelope", type=Path, nargs="+", default=None, metavar="RERUN_DIR",
+                            help="BEFORE's code rerun with only the rounding changed (one or more runs): "
+                                 "compare outcomes against their spread")
     args = parser.parse_args(argv)
     if args.envelope is not None:
         lines, ok = envelope_report(args.before, args.after, args.envelope)

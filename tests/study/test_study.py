@@ -441,5 +441,10 @@ def test_compare_studies_judges_a_change_against_the_rounding_envelope(tiny_stud
         # the same 0.5 deg where a rerun with only the rounding changed moved it by 1 deg: within
         lines, ok = tool.envelope_report(out, copies["after"], copies["rerun_wide"])
         assert ok, lines
+        # several reruns pool their spread: the wide one makes the envelope
+        lines, ok = tool.envelope_report(out, copies["after"], [copies["rerun_same"], copies["rerun_wide"]])
+        assert ok, lines
+        lines, ok = tool.envelope_report(out, copies["after"], [copies["rerun_same"], copies["rerun_same"]])
+        assert not ok
     finally:
         unload_tool(tool)
