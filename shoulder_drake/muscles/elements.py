@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from shoulder_drake.muscles import kernels
 from shoulder_drake.muscles.blemker import Blemker2005
 from shoulder_drake.muscles.corotated import CoRotatedLinear
 from shoulder_drake.muscles.materials import FibreLaw, MatrixLaw, per_element
@@ -247,9 +248,32 @@ def deformation_gradient(elems: MembraneElements, x: ArrayLike) -> NDArray[np.fl
 
 
 def fibre_stretch(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
-    """Fibre stretch lambda = |F a0| of each element [-]."""
+    """Fibre stretch lambda = |F a0| of each element [-] (compiled where numba is, bit for bit
+    :func:`fibre_stretch_numpy`)."""
+    compiled = _compiled_stretch(elems, x)
+    return compiled[0] if compiled is not None else fibre_stretch_numpy(elems, x)
+
+
+def fibre_stretch_numpy(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
+    """:func:`fibre_stretch` in numpy, the reference."""
     m = np.einsum("ei,eik->ek", elems.fibre_coef, np.asarray(x, dtype=float)[elems.tris])
     return np.linalg.norm(m, axis=1)
+
+
+def _compiled_stretch(elems: MembraneElements, x: ArrayLike):
+    """(λ, λ̄) from :func:`shoulder_drake.muscles.kernels.fibre_line_stretch`, or None without numba."""
+    if not kernels.AVAILABLE:
+        return None
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        return None
+    line = elems.line if elems.line is not None else _NO_LINES
+    weight = elems.line_weight if elems.line is not None else _NO_WEIGHTS
+    return kernels.fibre_line_stretch(elems.tris, elems.fibre_coef, x, line, weight, elems.n_lines)
+
+
+_NO_LINES = np.zeros(0, dtype=np.int64)
+_NO_WEIGHTS = np.zeros(0)
 
 
 def line_stretch(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
@@ -264,7 +288,13 @@ def line_stretch(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
     monotonic), and :func:`line_uniformity_modulus` keeps the line's elements evenly stretched.
     Without lines this is the element's own stretch.
     """
-    lam = fibre_stretch(elems, x)
+    compiled = _compiled_stretch(elems, x)
+    return compiled[1] if compiled is not None else line_stretch_numpy(elems, x)
+
+
+def line_stretch_numpy(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
+    """:func:`line_stretch` in numpy, the reference."""
+    lam = fibre_stretch_numpy(elems, x)
     if elems.line is None:
         return lam
     mean = np.bincount(elems.line, weights=elems.line_weight * lam, minlength=elems.n_lines)

@@ -246,3 +246,30 @@ def element_kernel(mode, x, tris, grad, coef, volume, a_el, sigma, lofl, p1, p2,
                 if p % 3 == q % 3:
                     val += D[p // 3, q // 3]
                 storage[storage_tgt[r]] += h2 * val
+
+
+@_njit
+def fibre_line_stretch(tris, coef, x, line, weight, n_lines):
+    """``elements.fibre_stretch`` and ``elements.line_stretch`` in one loop, bit for bit: λ_e = |F a0| with
+    F a0 = Σ_i c_ei x_i summed over the element's nodes in order, |m| = √((m0² + m1²) + m2²) (what numpy's
+    einsum and norm do with three terms), and the lines' means summed from 0.0 in element order (as
+    ``np.bincount``). ``line`` of length 0: no lines, λ̄ = λ.
+
+    Returns (λ (E,), λ̄ (E,))."""
+    n = tris.shape[0]
+    lam = np.empty(n)
+    for e in range(n):
+        a, b, c = tris[e, 0], tris[e, 1], tris[e, 2]
+        m0 = (coef[e, 0] * x[a, 0] + coef[e, 1] * x[b, 0]) + coef[e, 2] * x[c, 0]
+        m1 = (coef[e, 0] * x[a, 1] + coef[e, 1] * x[b, 1]) + coef[e, 2] * x[c, 1]
+        m2 = (coef[e, 0] * x[a, 2] + coef[e, 1] * x[b, 2]) + coef[e, 2] * x[c, 2]
+        lam[e] = math.sqrt((m0 * m0 + m1 * m1) + m2 * m2)
+    if line.shape[0] == 0:
+        return lam, lam.copy()
+    mean = np.zeros(n_lines)
+    for e in range(n):
+        mean[line[e]] += weight[e] * lam[e]
+    bar = np.empty(n)
+    for e in range(n):
+        bar[e] = mean[line[e]]
+    return lam, bar

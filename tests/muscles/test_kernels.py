@@ -94,3 +94,31 @@ def test_the_membrane_step_with_the_compiled_kernel_follows_the_numpy_one():
     assert v_scale > 1e-3  # the membranes move: contracting onto their wraps
     np.testing.assert_allclose(states["numba"].v, states["numpy"].v, rtol=0, atol=1e-9 * v_scale)
     np.testing.assert_allclose(states["numba"].x, states["numpy"].x, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("lines", [False, True], ids=["elements", "fibre-lines"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_compiled_fibre_and_line_stretch_are_numpys_bit_for_bit(seed, lines):
+    from shoulder_drake.muscles import elements
+
+    el, x, _ = _random_membrane(seed, lines)
+    assert np.array_equal(elements.fibre_stretch(el, x), elements.fibre_stretch_numpy(el, x))
+    assert np.array_equal(elements.line_stretch(el, x), elements.line_stretch_numpy(el, x))
+    one = elements.subset_elements(el, np.array([3]))  # a single element, as the kernels' smallest call
+    assert np.array_equal(elements.fibre_stretch(one, x), elements.fibre_stretch_numpy(one, x))
+
+
+def test_the_compiled_line_stretch_of_the_default_membranes_is_numpys_bit_for_bit():
+    """All 19 segments at the default mesh, at rest and perturbed: the arrays the step and the loads use."""
+    from shoulder_drake.muscles import elements
+    from shoulder_drake.muscles.membranes import rest_state
+
+    model = build_model(DiagramBuilder())
+    muscles = assemble_muscles(model)
+    el = muscles.membranes.elements
+    x0 = rest_state(muscles.membranes).x
+    rng = np.random.default_rng(11)
+    for scale in (0.0, 1e-3, 1e-2):
+        x = x0 + rng.normal(scale=scale, size=x0.shape)
+        assert np.array_equal(elements.line_stretch(el, x), elements.line_stretch_numpy(el, x))
+        assert np.array_equal(elements.fibre_stretch(el, x), elements.fibre_stretch_numpy(el, x))
