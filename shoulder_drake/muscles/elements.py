@@ -250,8 +250,8 @@ def deformation_gradient(elems: MembraneElements, x: ArrayLike) -> NDArray[np.fl
 def fibre_stretch(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
     """Fibre stretch lambda = |F a0| of each element [-] (compiled where numba is, bit for bit
     :func:`fibre_stretch_numpy`)."""
-    compiled = _compiled_stretch(elems, x)
-    return compiled[0] if compiled is not None else fibre_stretch_numpy(elems, x)
+    compiled = compiled_stretch(elems, x)
+    return compiled[1] if compiled is not None else fibre_stretch_numpy(elems, x)
 
 
 def fibre_stretch_numpy(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
@@ -260,8 +260,8 @@ def fibre_stretch_numpy(elems: MembraneElements, x: ArrayLike) -> NDArray[np.flo
     return np.linalg.norm(m, axis=1)
 
 
-def _compiled_stretch(elems: MembraneElements, x: ArrayLike):
-    """(λ, λ̄) from :func:`shoulder_drake.muscles.kernels.fibre_line_stretch`, or None without numba."""
+def compiled_stretch(elems: MembraneElements, x: ArrayLike):
+    """(F a0 (3, E), λ, λ̄) from :func:`shoulder_drake.muscles.kernels.fibre_line_stretch`, or None without numba."""
     if not kernels.AVAILABLE:
         return None
     x = np.ascontiguousarray(x, dtype=float)
@@ -288,8 +288,8 @@ def line_stretch(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:
     monotonic), and :func:`line_uniformity_modulus` keeps the line's elements evenly stretched.
     Without lines this is the element's own stretch.
     """
-    compiled = _compiled_stretch(elems, x)
-    return compiled[1] if compiled is not None else line_stretch_numpy(elems, x)
+    compiled = compiled_stretch(elems, x)
+    return compiled[2] if compiled is not None else line_stretch_numpy(elems, x)
 
 
 def line_stretch_numpy(elems: MembraneElements, x: ArrayLike) -> NDArray[np.float64]:

@@ -250,26 +250,26 @@ def element_kernel(mode, x, tris, grad, coef, volume, a_el, sigma, lofl, p1, p2,
 
 @_njit
 def fibre_line_stretch(tris, coef, x, line, weight, n_lines):
-    """``elements.fibre_stretch`` and ``elements.line_stretch`` in one loop, bit for bit: λ_e = |F a0| with
-    F a0 = Σ_i c_ei x_i summed over the element's nodes in order, |m| = √((m0² + m1²) + m2²) (what numpy's
-    einsum and norm do with three terms), and the lines' means summed from 0.0 in element order (as
-    ``np.bincount``). ``line`` of length 0: no lines, λ̄ = λ.
+    """``elements.fibre_stretch`` and ``elements.line_stretch`` in one loop, bit for bit: m = F a0 =
+    Σ_i c_ei x_i summed over the element's nodes in order, λ_e = |m| = √((m0² + m1²) + m2²) (what numpy's einsum
+    and norm, and ``loads._fibre_stretches``, do with three terms), and the lines' means summed from 0.0 in
+    element order (as ``np.bincount``). ``line`` of length 0: no lines, λ̄ = λ.
 
-    Returns (λ (E,), λ̄ (E,))."""
+    Returns (m (3, E), λ (E,), λ̄ (E,))."""
     n = tris.shape[0]
+    m = np.empty((3, n))
     lam = np.empty(n)
     for e in range(n):
         a, b, c = tris[e, 0], tris[e, 1], tris[e, 2]
-        m0 = (coef[e, 0] * x[a, 0] + coef[e, 1] * x[b, 0]) + coef[e, 2] * x[c, 0]
-        m1 = (coef[e, 0] * x[a, 1] + coef[e, 1] * x[b, 1]) + coef[e, 2] * x[c, 1]
-        m2 = (coef[e, 0] * x[a, 2] + coef[e, 1] * x[b, 2]) + coef[e, 2] * x[c, 2]
-        lam[e] = math.sqrt((m0 * m0 + m1 * m1) + m2 * m2)
+        for k in range(3):
+            m[k, e] = (coef[e, 0] * x[a, k] + coef[e, 1] * x[b, k]) + coef[e, 2] * x[c, k]
+        lam[e] = math.sqrt((m[0, e] * m[0, e] + m[1, e] * m[1, e]) + m[2, e] * m[2, e])
     if line.shape[0] == 0:
-        return lam, lam.copy()
+        return m, lam, lam.copy()
     mean = np.zeros(n_lines)
     for e in range(n):
         mean[line[e]] += weight[e] * lam[e]
     bar = np.empty(n)
     for e in range(n):
         bar[e] = mean[line[e]]
-    return lam, bar
+    return m, lam, bar

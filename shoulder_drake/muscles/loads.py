@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from shoulder_drake.muscles.basis import wrap_reactions_per_activation
 from shoulder_drake.muscles.element_forces import assemble_forces, evaluate
-from shoulder_drake.muscles.elements import MembraneElements, fibre_stretch, line_stretch, subset_elements
+from shoulder_drake.muscles.elements import (MembraneElements, compiled_stretch, fibre_stretch, line_stretch,
+                                             subset_elements)
 from shoulder_drake.muscles.integrator import axial_matvec, check_inputs, normal_speed_from_surface
 from shoulder_drake.muscles.materials import FibreLaw
 from shoulder_drake.muscles.membranes import MembraneModel, MembraneState
@@ -191,7 +192,17 @@ def _axial_matvec(static: _Static, el: MembraneElements, ev, y: NDArray) -> NDAr
 def _fibre_stretches(el: MembraneElements, x: NDArray) -> tuple[NDArray, NDArray, NDArray | None]:
     """F a0 (3, E), the fibre stretch |F a0| (E,) and the lines' mean stretch (E,) (None without lines) of
     every element: :func:`~shoulder_drake.muscles.elements.fibre_stretch` and
-    :func:`~shoulder_drake.muscles.elements.line_stretch` in one pass, in ``evaluate``'s layout and arithmetic."""
+    :func:`~shoulder_drake.muscles.elements.line_stretch` in one pass, in ``evaluate``'s layout and arithmetic
+    (compiled where numba is, :func:`~shoulder_drake.muscles.elements.compiled_stretch`: the same bits)."""
+    compiled = compiled_stretch(el, x)
+    if compiled is not None:
+        m, lam, bar = compiled
+        return m, lam, (None if el.line is None else bar)
+    return _fibre_stretches_numpy(el, x)
+
+
+def _fibre_stretches_numpy(el: MembraneElements, x: NDArray) -> tuple[NDArray, NDArray, NDArray | None]:
+    """:func:`_fibre_stretches` in numpy."""
     X = np.take(x.T, el._tris_T, axis=1)  # X[k, i, e]
     cT = el._coef_T
     m = X[:, 0] * cT[0] + X[:, 1] * cT[1] + X[:, 2] * cT[2]

@@ -110,7 +110,7 @@ def test_the_compiled_fibre_and_line_stretch_are_numpys_bit_for_bit(seed, lines)
 
 def test_the_compiled_line_stretch_of_the_default_membranes_is_numpys_bit_for_bit():
     """All 19 segments at the default mesh, at rest and perturbed: the arrays the step and the loads use."""
-    from shoulder_drake.muscles import elements
+    from shoulder_drake.muscles import elements, loads
     from shoulder_drake.muscles.membranes import rest_state
 
     model = build_model(DiagramBuilder())
@@ -122,3 +122,5 @@ def test_the_compiled_line_stretch_of_the_default_membranes_is_numpys_bit_for_bi
         x = x0 + rng.normal(scale=scale, size=x0.shape)
         assert np.array_equal(elements.line_stretch(el, x), elements.line_stretch_numpy(el, x))
         assert np.array_equal(elements.fibre_stretch(el, x), elements.fibre_stretch_numpy(el, x))
+        for a, b in zip(loads._fibre_stretches(el, x), loads._fibre_stretches_numpy(el, x)):  # the loads' pass
+            assert a.shape == b.shape and np.array_equal(a, b)
