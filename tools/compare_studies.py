@@ -153,14 +153,17 @@ def study_outcomes(folder: Path) -> pd.DataFrame:
 def envelope_report(before: Path, after: Path, rerun: Path | list[Path]) -> tuple[list[str], bool]:
     """The envelope comparison (module docstring): report lines, and whether AFTER is within it; ``rerun``
     one folder or several (their spreads pooled)."""
-    reruns = [rerun] if isinstance(rerun, (str, Path)) else list(rerun)
+    reruns = [Path(rerun)] if isinstance(rerun, (str, Path)) else [Path(r) for r in rerun]
     b, a = study_outcomes(before), study_outcomes(after)
     rs = [study_outcomes(r) for r in reruns]
     common = b.index.intersection(a.index)
     for r in rs:
         common = common.intersection(r.index)
+    left_out = sorted(set(b.index) - set(common))
     lines = [f"{'outcome':26s} {'|after-before| max':>18s} {'(scenario)':>22s} {'|rerun-before| max':>19s}  verdict"]
-    ok_all = True
+    if left_out:  # a scenario missing from AFTER or a rerun cannot be judged: say so, do not pass it silently
+        lines.append(f"not compared (missing from AFTER or a rerun): {', '.join(left_out)}")
+    ok_all = not left_out
     for name, (cols, unit, tol) in OUTCOMES.items():
         cols = list(cols)
         d = (a.loc[common, cols] - b.loc[common, cols]).abs().stack()  # (scenario, column) -> |difference|

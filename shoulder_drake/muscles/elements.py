@@ -265,8 +265,8 @@ def compiled_stretch(elems: MembraneElements, x: ArrayLike):
     if not kernels.AVAILABLE:
         return None
     x = np.ascontiguousarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[1] != 3:
-        return None
+    if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] != elems.n_nodes:
+        return None  # numpy's path, which says what is wrong (the loop would not check the indices)
     line = elems.line if elems.line is not None else _NO_LINES
     weight = elems.line_weight if elems.line is not None else _NO_WEIGHTS
     return kernels.fibre_line_stretch(elems.tris, elems.fibre_coef, x, line, weight, elems.n_lines)

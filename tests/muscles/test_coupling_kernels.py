@@ -1,5 +1,5 @@
 """The compiled lumping of the coupling lines (shoulder_drake.muscles.coupling_kernels) against its numpy
-reference (shoulder_drake.muscles.coupling._halves and _lump): bit for bit, on random patches (with empty,
+reference (shoulder_drake.muscles.coupling._halves and _lump): bit for bit, on random patches (with
 single-point and zero-stiffness groups) and on the lines of the skeleton's membranes."""
 
 from __future__ import annotations

@@ -106,6 +106,7 @@ def test_the_compiled_fibre_and_line_stretch_are_numpys_bit_for_bit(seed, lines)
     assert np.array_equal(elements.line_stretch(el, x), elements.line_stretch_numpy(el, x))
     one = elements.subset_elements(el, np.array([3]))  # a single element, as the kernels' smallest call
     assert np.array_equal(elements.fibre_stretch(one, x), elements.fibre_stretch_numpy(one, x))
+    assert np.array_equal(elements.line_stretch(one, x), elements.line_stretch_numpy(one, x))
 
 
 def test_the_compiled_line_stretch_of_the_default_membranes_is_numpys_bit_for_bit():

@@ -280,3 +280,5 @@ def test_cross_and_unit_are_numpys_bit_for_bit():
         assert np.array_equal(isb._unit(a, "a"), a / np.linalg.norm(a, axis=-1, keepdims=True))
     with pytest.raises(isb.LandmarkGeometryError, match="zero-length"):
         isb._unit(np.zeros(3), "a")
+    with pytest.raises(ValueError, match="3-vectors"):
+        cross3(np.zeros((2, 4)), np.zeros((2, 4)))

@@ -446,5 +446,10 @@ def test_compare_studies_judges_a_change_against_the_rounding_envelope(tiny_stud
         assert ok, lines
         lines, ok = tool.envelope_report(out, copies["after"], [copies["rerun_same"], copies["rerun_same"]])
         assert not ok
+        # a scenario a rerun lacks cannot be judged: named, and not passed
+        rom = pd.read_csv(copies["rerun_wide"] / "rom.csv")
+        rom[rom["scenario"] != "ssp"].to_csv(copies["rerun_wide"] / "rom.csv", index=False)
+        lines, ok = tool.envelope_report(out, copies["after"], str(copies["rerun_wide"]))
+        assert not ok and any(ln.startswith("not compared") and "ssp" in ln for ln in lines)
     finally:
         unload_tool(tool)
