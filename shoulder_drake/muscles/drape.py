@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shoulder_drake.muscles import kernels
-from shoulder_drake.muscles.wrap import _TINY, CYLINDER, ELLIPSOID, WrapSet, project_outside
+from shoulder_drake.muscles.wrap import _TINY, CYLINDER, ELLIPSOID, WrapSet, _to_surface_frame, project_outside
 
 #: Distance left between a draped node and the wrap surface [m]. Small against the
 #: millimetre accuracy of bone geometry, large against round-off; it only guarantees that the
@@ -122,12 +122,7 @@ def _project_point_loop(P, r, j, s, kind, radii, R_WS, p_WS, clearance):
     x0 = P[r, j, 0]
     x1 = P[r, j, 1]
     x2 = P[r, j, 2]
-    d0 = x0 - p_WS[s, 0]
-    d1 = x1 - p_WS[s, 1]
-    d2 = x2 - p_WS[s, 2]
-    p0 = R_WS[s, 0, 0] * d0 + R_WS[s, 1, 0] * d1 + R_WS[s, 2, 0] * d2  # p_S = R^T d
-    p1 = R_WS[s, 0, 1] * d0 + R_WS[s, 1, 1] * d1 + R_WS[s, 2, 1] * d2
-    p2 = R_WS[s, 0, 2] * d0 + R_WS[s, 1, 2] * d1 + R_WS[s, 2, 2] * d2
+    p0, p1, p2 = _to_surface_frame(x0, x1, x2, R_WS, p_WS, s)
     r0 = radii[s, 0]
     r1 = radii[s, 1]
     r2 = radii[s, 2]

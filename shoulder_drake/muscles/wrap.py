@@ -272,6 +272,18 @@ def _depth_normal_numpy(points_W: NDArray, surf: NDArray, surfaces: WrapSet, R_W
     return depth, nW.T
 
 
+@kernels._inline
+def _to_surface_frame(x0, x1, x2, R_WS, p_WS, s):
+    """p_S = R_WSᵀ (x − p_WSo) of the world point x in surface ``s``'s frame, each sum left to right (as
+    numpy's matrix products over 3 components)."""
+    d0 = x0 - p_WS[s, 0]
+    d1 = x1 - p_WS[s, 1]
+    d2 = x2 - p_WS[s, 2]
+    return (R_WS[s, 0, 0] * d0 + R_WS[s, 1, 0] * d1 + R_WS[s, 2, 0] * d2,
+            R_WS[s, 0, 1] * d0 + R_WS[s, 1, 1] * d1 + R_WS[s, 2, 1] * d2,
+            R_WS[s, 0, 2] * d0 + R_WS[s, 1, 2] * d1 + R_WS[s, 2, 2] * d2)
+
+
 def _depth_normal_loop(points_W, surf, kind, radii, R_WS, p_WS):
     """:func:`_depth_normal_numpy` pair by pair (compiled): the same operations in the same order
     (sums left to right, ``max(s, _TINY)`` keeping NaN as ``np.maximum`` does), hence bit-equal.
@@ -290,12 +302,7 @@ def _depth_normal_loop(points_W, surf, kind, radii, R_WS, p_WS):
     normal = np.empty((n_pairs, 3))
     for i in range(n_pairs):
         j = surf[i]
-        d0 = points_W[i, 0] - p_WS[j, 0]
-        d1 = points_W[i, 1] - p_WS[j, 1]
-        d2 = points_W[i, 2] - p_WS[j, 2]
-        p0 = R_WS[j, 0, 0] * d0 + R_WS[j, 1, 0] * d1 + R_WS[j, 2, 0] * d2  # p_S = R^T d
-        p1 = R_WS[j, 0, 1] * d0 + R_WS[j, 1, 1] * d1 + R_WS[j, 2, 1] * d2
-        p2 = R_WS[j, 0, 2] * d0 + R_WS[j, 1, 2] * d1 + R_WS[j, 2, 2] * d2
+        p0, p1, p2 = _to_surface_frame(points_W[i, 0], points_W[i, 1], points_W[i, 2], R_WS, p_WS, j)
         i0 = inv[j, 0]
         i1 = inv[j, 1]
         i2 = inv[j, 2]
